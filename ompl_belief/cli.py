@@ -1,0 +1,161 @@
+"""Command line: ``ompl-belief demo | plan | doctor | dataset ...``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+from . import _ompl
+from .belief import alpha_from_bits
+
+__all__ = ["main"]
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def _report(label: str, result, problem) -> str:
+    from .verify import verify_path
+
+    if not result.solved:
+        return f"{label}: no solution within {result.time:.1f} s ({result.num_nodes} nodes)"
+    check = verify_path(problem, result.means, result.covs)
+    status = "verified" if check.ok else "VERIFICATION FAILED: " + "; ".join(check.violations[:3])
+    return (f"{label}: cost {result.cost:.4f} = length {result.length:.4f} + alpha * "
+            f"{result.info_gain:.3f} nats, {len(result.means)} waypoints, {result.num_nodes} "
+            f"nodes, {result.time:.2f} s, {status}")
+
+
+def cmd_demo(args) -> int:
+    from dataclasses import replace
+
+    from .planning import plan
+    from .plotting import plot_plans
+    from .problem import default_problem
+
+    base = default_problem()
+    plans = []
+    failed = False
+    for alpha_bits in (0.0, 0.1, 0.3):
+        problem = replace(base, alpha=alpha_from_bits(alpha_bits))
+        result = plan(problem, "ri-rrtstar", time_limit=args.time, seed=args.seed,
+                      max_nodes=args.nodes, progress=not args.quiet)
+        label = f"alpha = {alpha_bits:g} bits/unit"
+        print(_report(label, result, problem))
+        if result.solved:
+            plans.append((label, result.means, result.covs))
+        else:
+            failed = True
+    plot_plans(base, plans, args.out)
+    print(f"figure written to {args.out}")
+    return 1 if failed else 0
+
+
+def cmd_plan(args) -> int:
+    from .planning import plan
+    from .plotting import plot_plans
+    from .problem import load_problem
+
+    problem = load_problem(args.problem)
+    result = plan(problem, args.planner, time_limit=args.time, seed=args.seed,
+                  max_nodes=args.nodes, progress=not args.quiet)
+    print(_report(args.planner, result, problem))
+    if args.out:
+        Path(args.out).write_text(json.dumps(result.to_dict(), indent=1))
+        print(f"path written to {args.out}")
+    if args.plot and result.solved:
+        plot_plans(problem, [(args.planner, result.means, result.covs)], args.plot)
+        print(f"figure written to {args.plot}")
+    return 0 if result.solved else 2
+
+
+def cmd_doctor(args) -> int:
+    import importlib.metadata as md
+
+    print(f"python      {platform.python_version()} ({sys.executable})")
+    print(f"platform    {platform.platform()}")
+    for dist in ("ompl-belief", "ompl", "numpy", "python-fcl", "scikit-learn", "torch",
+                 "matplotlib"):
+        try:
+            version = md.version(dist)
+        except md.PackageNotFoundError:
+            version = "not installed"
+        print(f"{dist:<12}{version}")
+    libs = _ompl.mapped_libompl()
+    print(f"libompl     {len(libs)} copy mapped: " + ", ".join(libs))
+    print(f"import fix  {'active' if _ompl.IMPORT_FIX_ACTIVE else 'INACTIVE (ompl imported first)'}")
+    ok = len(libs) == 1 and _ompl.IMPORT_FIX_ACTIVE
+    print("status      " + ("ok" if ok else "PROBLEM: expect a crash at exit"))
+    return 0 if ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .planning import PLANNERS
+
+    parser = argparse.ArgumentParser(prog="ompl-belief", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="plan the embedded default problem for alpha in "
+                                       "{0, 0.1, 0.3} bits and write a figure")
+    demo.add_argument("--out", default="demo.png", help="figure path (default demo.png)")
+    demo.add_argument("--time", type=_positive_float, default=20.0,
+                      help="time limit per plan in seconds (default 20)")
+    demo.add_argument("--nodes", type=_positive_int, default=3000,
+                      help="RI-RRT* node budget per plan (default 3000)")
+    demo.add_argument("--seed", type=_positive_int, default=1)
+    demo.add_argument("--quiet", action="store_true", help="no progress bars")
+    demo.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("plan", help="plan one problem file (YAML or JSON)")
+    p.add_argument("problem", help="problem file (format: see README)")
+    p.add_argument("--planner", choices=PLANNERS, default="ri-rrtstar")
+    p.add_argument("--time", type=_positive_float, default=10.0, help="seconds (default 10)")
+    p.add_argument("--nodes", type=_positive_int, default=None,
+                   help="RI-RRT* node budget (default: time limit only)")
+    p.add_argument("--seed", type=_positive_int, default=None)
+    p.add_argument("--plot", default=None, help="write a PNG of the path")
+    p.add_argument("--out", default=None, help="write the path as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_plan)
+
+    doctor = sub.add_parser("doctor", help="versions, libompl copies and the import fix")
+    doctor.set_defaults(func=cmd_doctor)
+
+    from .dataset.cli import add_dataset_commands
+
+    add_dataset_commands(sub)
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = args.func(args)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"ompl-belief: error: {err}", file=sys.stderr)
+        code = 2
+    sys.stdout.flush()
+    sys.stderr.flush()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
