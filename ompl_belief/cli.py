@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import platform
 import sys
 from pathlib import Path
@@ -110,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .planning import PLANNERS
 
     parser = argparse.ArgumentParser(prog="ompl-belief", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="show OMPL's info log")
     sub = parser.add_subparsers(dest="command", required=True)
 
     demo = sub.add_parser("demo", help="plan the embedded default problem for alpha in "
@@ -147,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _ompl.ou.setLogLevel(_ompl.ou.LOG_INFO if args.verbose else _ompl.ou.LOG_WARN)
     try:
         code = args.func(args)
     except (ValueError, FileNotFoundError) as err:

@@ -16,7 +16,7 @@ from ._ompl import ob
 from .belief import check_covariance, edge_cost_scalar, pack
 from .space import read_state
 
-__all__ = ["MinimumSensingObjective", "cost_to_go_lower_bound"]
+__all__ = ["MinimumSensingObjective", "cost_to_go_lower_bound", "cost_to_go_lower_bound_scalar"]
 
 
 def cost_to_go_lower_bound(X, P3, target, chi2: float, alpha: float, W3) -> np.ndarray:
@@ -57,6 +57,26 @@ def cost_to_go_lower_bound(X, P3, target, chi2: float, alpha: float, W3) -> np.n
         lam = 0.5 * (a + c) + np.sqrt((0.5 * (a - c)) ** 2 + b * b)
         bound = np.maximum(bound, np.log(np.maximum(lam / max_eig, 1.0)))
     return d + alpha * 0.5 * bound
+
+
+def cost_to_go_lower_bound_scalar(x, p, lo, hi, max_eig, chi2: float, alpha: float, W3) -> float:
+    """Plain-float fast path of :func:`cost_to_go_lower_bound` for one belief; ``lo``/``hi``
+    the target box corners, ``max_eig`` its eigenvalue bound or ``None``."""
+    gx = max(lo[0] - x[0], x[0] - hi[0], 0.0)
+    gy = max(lo[1] - x[1], x[1] - hi[1], 0.0)
+    d = math.hypot(gx, gy)
+    if alpha == 0.0:
+        return d
+    v11 = p[0] + d * W3[0]
+    v22 = p[2] + d * W3[2]
+    hx = 0.5 * (hi[0] - lo[0])
+    hy = 0.5 * (hi[1] - lo[1])
+    ratio = max(v11 * chi2 / (hx * hx), v22 * chi2 / (hy * hy), 1.0)
+    if max_eig is not None:
+        v12 = p[1] + d * W3[1]
+        lam = 0.5 * (v11 + v22) + math.sqrt((0.5 * (v11 - v22)) ** 2 + v12 * v12)
+        ratio = max(ratio, lam / max_eig)
+    return d + alpha * 0.5 * math.log(ratio)
 
 
 class MinimumSensingObjective(ob.OptimizationObjective):
@@ -108,9 +128,9 @@ class MinimumSensingObjective(ob.OptimizationObjective):
         if self.target is None:
             return ob.Cost(0.0)
         s = read_state(state)
-        value = cost_to_go_lower_bound([s[:2]], [s[2:]], self.target, self.chi2, self.alpha,
-                                       self.W3)
-        return ob.Cost(float(value[0]))
+        t = self.target
+        return ob.Cost(cost_to_go_lower_bound_scalar(s[:2], s[2:], t.lo, t.hi, t.max_cov_eig,
+                                                     self.chi2, self.alpha, self.W3))
 
     def isSymmetric(self) -> bool:
         return False

@@ -24,8 +24,9 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from ._ompl import ob, og, ou
-from .belief import edge_cost, lossless_refinement_scalar, steering_distance
-from .objective import MinimumSensingObjective, cost_to_go_lower_bound
+from .belief import edge_cost, edge_cost_scalar, lossless_refinement_scalar, steering_distance
+from .objective import (MinimumSensingObjective, cost_to_go_lower_bound,
+                        cost_to_go_lower_bound_scalar)
 from .space import BeliefStateSpace, read_state, write_state
 from .validity import BeliefValidityChecker
 
@@ -50,6 +51,10 @@ class RIRRTstar(ob.Planner):
     max_nodes : int or None
         Stop ``solve`` once this many nodes have been added in total (the termination
         condition still applies). ``None``: only the termination condition stops it.
+    informed, max_rejections : bool, int
+        After the first solution, redraw samples whose admissible lower bound through them
+        reaches the best cost (at most ``max_rejections`` redraws per iteration; defaults
+        True, 64).
     """
 
     def __init__(self, si, name: str = "RIRRTstar"):
@@ -61,6 +66,8 @@ class RIRRTstar(ob.Planner):
         self.max_shrinks = 12
         self.prune_every = 200
         self.max_nodes: Optional[int] = None
+        self.informed = True
+        self.max_rejections = 64
         self._rng = ou.RNG()
         self._reset()
 
@@ -87,6 +94,7 @@ class RIRRTstar(ob.Planner):
         self.first_solution_time: Optional[float] = None
         self._solve_time = 0.0
         self._pd_states: list = []
+        self._sampler = None
 
     def clear(self) -> None:
         super().clear()
@@ -169,7 +177,9 @@ class RIRRTstar(ob.Planner):
         if self._n == 0:
             raise ValueError("RIRRTstar: the problem definition has no start state")
 
-        sampler = si.allocStateSampler()
+        if self._sampler is None:  # one sampler per tree: a continued solve continues its stream
+            self._sampler = si.allocStateSampler()
+        sampler = self._sampler
         can_sample_goal = hasattr(goal, "sampleGoal") and goal.canSample()
         rng_state = si.allocState()
         rng = self._rng
@@ -182,9 +192,9 @@ class RIRRTstar(ob.Planner):
             self.iterations += 1
             if can_sample_goal and rng.uniform01() < self.goal_bias:
                 goal.sampleGoal(rng_state)
+                sx, sy, s0, s1, s2 = read_state(rng_state)
             else:
-                sampler.sampleUniform(rng_state)
-            sx, sy, s0, s1, s2 = read_state(rng_state)
+                sx, sy, s0, s1, s2 = self._sample(sampler, rng_state, target, chi2, alpha, Wt)
             n = self._n
             X = self._X[:n]
             P = self._P[:n]
@@ -239,10 +249,56 @@ class RIRRTstar(ob.Planner):
         if not self._goal_nodes:
             return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
         self._update_best(self._solve_time)
-        pdef.addSolutionPath(self._solution_path(si))
+        # Mark the solution optimised with its cost: without it OMPL ranks solutions by length.
+        solution = ob.PlannerSolution(self._solution_path(si))
+        solution.setPlannerName(self.getName())
+        cost = self.best_cost()
+        solution.setOptimized(objective, ob.Cost(cost), objective.isSatisfied(ob.Cost(cost)))
+        pdef.addSolutionPath(solution)
         return ob.PlannerStatus(ob.PlannerStatus.EXACT_SOLUTION)
 
     # ------------------------------------------------------------------ pieces
+    def _sample(self, sampler, state, target, chi2, alpha, Wt):
+        """One belief from the space's sampler. Once a solution exists (and ``informed``),
+        samples that cannot improve it are redrawn (up to ``max_rejections`` times): their
+        lower bound ``D(start -> z) + h(z)`` (triangle inequality plus the admissible
+        cost-to-go) already reaches the best cost. Samplers with a ``sample_batch(n)`` method
+        are asked for candidates in vectorised batches of 32."""
+        informed = self.informed and self._best_goal >= 0 and target is not None
+        if informed and hasattr(sampler, "sample_batch"):
+            return self._sample_informed_batch(sampler, target, chi2, alpha, Wt)
+        sampler.sampleUniform(state)
+        z = read_state(state)
+        if not informed:
+            return z
+        best = self._cost[self._best_goal]
+        x0 = self._X[0]
+        p0 = self._P[0]
+        root = ((x0[0], x0[1]), (p0[0], p0[1], p0[2]))
+        lo, hi, max_eig = target.lo, target.hi, target.max_cov_eig
+        for _ in range(self.max_rejections):
+            lb = edge_cost_scalar(root[0], root[1], z, z[2:], alpha, Wt) + \
+                cost_to_go_lower_bound_scalar(z, z[2:], lo, hi, max_eig, chi2, alpha, Wt)
+            if lb < best:
+                break
+            sampler.sampleUniform(state)
+            z = read_state(state)
+        return z
+
+    def _sample_informed_batch(self, sampler, target, chi2, alpha, Wt):
+        best = self._cost[self._best_goal]
+        W3 = np.asarray(Wt)
+        X = P = None
+        for _ in range(max(1, self.max_rejections // 32)):
+            X, P = sampler.sample_batch(32)
+            lb = edge_cost(self._X[0], self._P[0], X, P, alpha, W3) + \
+                cost_to_go_lower_bound(X, P, target, chi2, alpha, W3)
+            hit = np.flatnonzero(lb < best)
+            if hit.size:
+                k = int(hit[0])
+                return (X[k, 0], X[k, 1], P[k, 0], P[k, 1], P[k, 2])
+        return (X[-1, 0], X[-1, 1], P[-1, 0], P[-1, 1], P[-1, 2])
+
     def _first_valid(self, ranked: np.ndarray, xn, W3, chi2, world) -> int:
         """Position in ``ranked`` (best total cost first) of the first node with a
         collision-free edge to ``xn`` (-1 if none), checked lazily in growing batches

@@ -165,21 +165,35 @@ class BeliefSetup:
         return self._solve_with_progress(float(time_limit))
 
     def _solve_with_progress(self, time_limit: float):
+        """Solve in slices of at most 0.5 s, updating a bar of nodes (RI-RRT* with a node
+        budget) or of seconds, with the best cost so far."""
         from tqdm import tqdm
 
-        chunks = max(1, int(math.ceil(time_limit / 0.5)))
+        planner = self.planner
+        by_nodes = isinstance(planner, RIRRTstar) and planner.max_nodes is not None
+        if by_nodes:
+            bar = tqdm(total=planner.max_nodes, initial=min(planner.nodes_added,
+                                                            planner.max_nodes),
+                       unit="node", desc=self.planner_name)
+        else:
+            bar = tqdm(total=round(time_limit, 1), unit="s", desc=self.planner_name,
+                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s "
+                                  "{postfix}")
         status = None
-        with tqdm(total=round(time_limit, 1), unit="s", desc=self.planner_name,
-                  bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s {postfix}"
-                  ) as bar:
-            for k in range(chunks):
-                dt = min(0.5, time_limit - 0.5 * k)
-                status = self.ss.solve(dt)
-                bar.update(round(dt, 3))
+        start = time.perf_counter()
+        with bar:
+            while True:
+                left = time_limit - (time.perf_counter() - start)
+                if left <= 0:
+                    break
+                status = self.ss.solve(min(0.5, left))
+                if by_nodes:
+                    bar.update(min(planner.nodes_added, planner.max_nodes) - bar.n)
+                else:
+                    bar.update(round(min(time.perf_counter() - start, time_limit) - bar.n, 3))
                 if self.ss.haveExactSolutionPath():
                     bar.set_postfix_str(f"best cost {self.solution_cost():.4f}")
-                if isinstance(self.planner, RIRRTstar) and self.planner.max_nodes is not None \
-                        and self.planner.nodes_added >= self.planner.max_nodes:
+                if by_nodes and planner.nodes_added >= planner.max_nodes:
                     break
         return status
 

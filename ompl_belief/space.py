@@ -132,8 +132,13 @@ class BeliefStateSpace(ob.RealVectorStateSpace):
 
 class BeliefStateSampler(ob.StateSampler):
     """Uniform position, log-uniform covariance eigenvalues in ``[p_min, p_max]`` and a
-    uniformly random principal-axis angle. Draws from OMPL's RNG, so
-    :func:`~ompl_belief.seed_everything` makes it reproducible."""
+    uniformly random principal-axis angle. Draws from OMPL's RNG (a local seed from
+    :meth:`BeliefStateSpace.set_seed`, else OMPL's global seed), so runs are reproducible.
+
+    :meth:`sample_batch` draws many beliefs at once from the same distribution (a numpy
+    generator seeded from the OMPL RNG); planners that own their loop, such as
+    :class:`~ompl_belief.planner.RIRRTstar`, use it when the sampler provides it.
+    """
 
     def __init__(self, space: BeliefStateSpace):
         super().__init__(space)
@@ -144,7 +149,21 @@ class BeliefStateSampler(ob.StateSampler):
             self.rng.setLocalSeed(local_seed)
         self._log_lo = math.log(space.p_min)
         self._log_hi = math.log(space.p_max)
+        self._np_rng = np.random.default_rng(self.rng.uniformInt(0, 2**31 - 2))
         self.calls = 0
+
+    def sample_batch(self, n: int) -> Tuple[np.ndarray, np.ndarray]:
+        """``n`` beliefs from the :meth:`sampleUniform` distribution: ``(X (n, 2), P3 (n, 3))``."""
+        self.calls += n
+        g = self._np_rng
+        sp = self.space
+        X = g.uniform(sp.lo, sp.hi, size=(n, 2))
+        lam = np.exp(g.uniform(self._log_lo, self._log_hi, size=(n, 2)))
+        th = g.uniform(0.0, math.pi, size=n)
+        c, s = np.cos(th), np.sin(th)
+        l1, l2 = lam[:, 0], lam[:, 1]
+        P3 = np.stack([l1 * c * c + l2 * s * s, (l1 - l2) * c * s, l1 * s * s + l2 * c * c], -1)
+        return X, P3
 
     def _random_cov(self) -> Tuple[float, float, float]:
         l1 = math.exp(self.rng.uniformReal(self._log_lo, self._log_hi))

@@ -187,3 +187,57 @@ def test_path_cost_helper_matches_sum_of_edges():
     edges = B.edge_cost(means[:-1], covs[:-1], means[1:], covs[1:], 0.7, (1e-3, 0, 1e-3))
     assert cost == pytest.approx(edges.sum())
     assert cost == pytest.approx(length + 0.7 * info)
+
+
+class CountingValidSampler:
+    """A ValidStateSampler factory that counts calls (proves which hook a planner uses)."""
+
+    def __init__(self, setup):
+        from ompl_belief.space import BeliefStateSampler
+
+        self.calls = 0
+        self.alive = []
+        outer = self
+
+        class Sampler(ob.ValidStateSampler):
+            def __init__(self, si):
+                super().__init__(si)
+                self.inner = BeliefStateSampler(setup.space)
+
+            def sample(self, state):
+                outer.calls += 1
+                self.inner.sampleUniform(state)
+                return True
+
+            def sampleNear(self, state, near, distance):
+                outer.calls += 1
+                self.inner.sampleUniformNear(state, near, distance)
+                return True
+
+        def alloc(si):
+            sampler = Sampler(si)
+            self.alive.append(sampler)
+            return sampler
+
+        self.allocator = ob.ValidStateSamplerAllocator(alloc)
+        setup.si.setValidStateSamplerAllocator(self.allocator)
+
+
+@pytest.mark.parametrize("name, uses_valid_sampler", [
+    ("RRTstar", False), ("InformedRRTstar", False), ("LazyPRMstar", False),
+    ("PRM", True), ("PRMstar", True), ("RIRRTstar", False),
+])
+def test_which_planner_draws_through_which_sampler_hook(name, uses_valid_sampler):
+    """The README's table: every planner draws through the space's StateSampler allocator;
+    PRM and PRM* also through the ValidStateSampler allocator."""
+    from ompl_belief._ompl import og
+    from ompl_belief.planner import RIRRTstar
+
+    setup = make_simple_setup(default_problem(), planner=None, seed=3)
+    counter = CountingValidSampler(setup)
+    planner = RIRRTstar(setup.si) if name == "RIRRTstar" else getattr(og, name)(setup.si)
+    setup.set_planner(planner)
+    setup.solve(0.3)
+    state_calls = sum(s.calls for s in setup.space._samplers)
+    assert state_calls > 0
+    assert (counter.calls > 0) == uses_valid_sampler
