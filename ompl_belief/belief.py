@@ -30,6 +30,7 @@ __all__ = [
     "chi2_quantile",
     "pack",
     "unpack",
+    "check_vector2",
     "check_covariance",
     "propagate",
     "generalized_eigenvalues",
@@ -99,6 +100,22 @@ def unpack(p3: np.ndarray) -> np.ndarray:
     return np.stack(
         [np.stack([p3[..., 0], p3[..., 1]], -1), np.stack([p3[..., 1], p3[..., 2]], -1)], -2
     )
+
+
+def check_vector2(value, name: str) -> np.ndarray:
+    """Validate a 2-vector (a position) and return it as a float ``(2,)`` array.
+
+    Raises ``ValueError`` naming ``name`` when ``value`` is not two finite numbers.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair of numbers [x, y], got {value!r}") from None
+    if arr.shape != (2,):
+        raise ValueError(f"{name} must be a pair of numbers [x, y], got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinity (must be finite): {arr.tolist()}")
+    return arr
 
 
 def check_covariance(P, name: str = "covariance", rtol: float = 1e-9) -> np.ndarray:

@@ -4,30 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import sys
 from pathlib import Path
 from typing import List, Optional
 
 from . import _ompl
+from ._argtypes import positive_float, positive_int
 from .belief import alpha_from_bits
 
 __all__ = ["main"]
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
 
 
 def _report(label: str, result, problem) -> str:
@@ -115,21 +101,21 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="plan the embedded default problem for alpha in "
                                        "{0, 0.1, 0.3} bits and write a figure")
     demo.add_argument("--out", default="demo.png", help="figure path (default demo.png)")
-    demo.add_argument("--time", type=_positive_float, default=20.0,
+    demo.add_argument("--time", type=positive_float, default=20.0,
                       help="time limit per plan in seconds (default 20)")
-    demo.add_argument("--nodes", type=_positive_int, default=3000,
+    demo.add_argument("--nodes", type=positive_int, default=3000,
                       help="RI-RRT* node budget per plan (default 3000)")
-    demo.add_argument("--seed", type=_positive_int, default=1)
+    demo.add_argument("--seed", type=positive_int, default=1)
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("plan", help="plan one problem file (YAML or JSON)")
     p.add_argument("problem", help="problem file (format: see README)")
     p.add_argument("--planner", choices=PLANNERS, default="ri-rrtstar")
-    p.add_argument("--time", type=_positive_float, default=10.0, help="seconds (default 10)")
-    p.add_argument("--nodes", type=_positive_int, default=None,
+    p.add_argument("--time", type=positive_float, default=10.0, help="seconds (default 10)")
+    p.add_argument("--nodes", type=positive_int, default=None,
                    help="RI-RRT* node budget (default: time limit only)")
-    p.add_argument("--seed", type=_positive_int, default=None)
+    p.add_argument("--seed", type=positive_int, default=None)
     p.add_argument("--plot", default=None, help="write a PNG of the path")
     p.add_argument("--out", default=None, help="write the path as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

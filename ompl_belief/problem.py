@@ -56,7 +56,7 @@ from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Unio
 import numpy as np
 import yaml
 
-from .belief import alpha_from_bits, check_covariance, chi2_quantile, pack
+from .belief import alpha_from_bits, check_covariance, check_vector2, chi2_quantile, pack
 from .world import Circle, ConvexPolygon, World, box
 
 __all__ = [
@@ -78,19 +78,6 @@ FORMAT = "ompl-belief/problem@1"
 SeedLike = Union[int, np.random.Generator, None]
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def _vector2(value, name: str) -> np.ndarray:
-    """A finite float (2,) vector, or ``ValueError`` naming ``name``."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair of numbers [x, y], got {value!r}") from None
-    if arr.shape != (2,):
-        raise ValueError(f"{name} must be a pair of numbers [x, y], got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinity: {arr.tolist()}")
-    return arr
 
 
 def _number(value, name: str) -> float:
@@ -176,8 +163,8 @@ class TargetBox:
     __slots__ = ("_lo", "_hi", "_max_cov_eig")
 
     def __init__(self, lo, hi, max_cov_eig: Optional[float] = None):
-        lo = _vector2(lo, "target lo")
-        hi = _vector2(hi, "target hi")
+        lo = check_vector2(lo, "target lo")
+        hi = check_vector2(hi, "target hi")
         if not np.all(lo < hi):
             raise ValueError(
                 f"target box needs lo < hi in both coordinates, got lo={lo.tolist()} "
@@ -383,7 +370,7 @@ class Problem:
         if not isinstance(self.name, str):
             raise ValueError(f"name must be a string, got {self.name!r}")
         set_ = object.__setattr__
-        set_(self, "start_mean", _readonly(_vector2(self.start_mean, "start_mean")))
+        set_(self, "start_mean", _readonly(check_vector2(self.start_mean, "start_mean")))
         set_(self, "start_cov", _readonly(_spd_or_scalar(self.start_cov, "start_cov")))
         alpha = _number(self.alpha, "alpha")
         if not alpha >= 0.0:
@@ -556,8 +543,8 @@ def _problem_from_dict(d: Mapping[str, Any]) -> Problem:
 
     ws = d["workspace"]
     _check_keys(ws, "workspace", ("lo", "hi"))
-    wlo = _vector2(ws["lo"], "workspace.lo")
-    whi = _vector2(ws["hi"], "workspace.hi")
+    wlo = check_vector2(ws["lo"], "workspace.lo")
+    whi = check_vector2(ws["hi"], "workspace.hi")
     if not np.all(wlo < whi):
         raise ValueError(f"workspace: needs lo < hi, got lo={wlo.tolist()} hi={whi.tolist()}")
     obstacles = d.get("obstacles", None)
@@ -584,7 +571,7 @@ def _problem_from_dict(d: Mapping[str, Any]) -> Problem:
 
     st = d["start"]
     _check_keys(st, "start", ("mean", "cov"))
-    mean = _wrap("start.mean", _vector2, st["mean"], "start.mean")
+    mean = _wrap("start.mean", check_vector2, st["mean"], "start.mean")
     cov = _wrap("start.cov", _spd_or_scalar, st["cov"], "start.cov")
 
     tg = d["target"]

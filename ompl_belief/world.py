@@ -48,6 +48,8 @@ import numpy as np
 
 import fcl
 
+from .belief import check_vector2
+
 __all__ = ["ConvexPolygon", "Circle", "box", "World"]
 
 _CIRCLE_MOTION_SIDES = 32
@@ -130,8 +132,8 @@ class ConvexPolygon:
 
 def box(lo, hi) -> ConvexPolygon:
     """Axis-aligned rectangle ``[lo[0], hi[0]] x [lo[1], hi[1]]`` as a :class:`ConvexPolygon`."""
-    lo = _vec2(lo, "box lo")
-    hi = _vec2(hi, "box hi")
+    lo = check_vector2(lo, "box lo")
+    hi = check_vector2(hi, "box hi")
     if not np.all(hi > lo):
         raise ValueError(f"box needs hi > lo in both coordinates, got lo={lo.tolist()}, hi={hi.tolist()}")
     return ConvexPolygon([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
@@ -141,7 +143,7 @@ class Circle:
     """A closed disk obstacle of ``radius > 0`` (workspace units) centred at ``center`` (2,)."""
 
     def __init__(self, center, radius, _name: str = "circle"):
-        self.center = _vec2(center, f"{_name} center")
+        self.center = check_vector2(center, f"{_name} center")
         self.center.setflags(write=False)
         try:
             r = float(radius)
@@ -164,18 +166,6 @@ class Circle:
     @property
     def aabb(self):
         return self.center - self.radius, self.center + self.radius
-
-
-def _vec2(v, name: str) -> np.ndarray:
-    try:
-        a = np.array(v, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be two numbers [x, y], got {v!r}") from None
-    if a.shape != (2,):
-        raise ValueError(f"{name} must be two numbers [x, y], got {v!r}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
-    return a
 
 
 Obstacle = Union[ConvexPolygon, Circle]
@@ -279,8 +269,10 @@ def _poly_hits_capsule(ws, sx: float, sy: float) -> bool:
     return inside
 
 
-def _disk_hits_ellipse_scalar(zx: float, zy: float, r: float, a: float, b: float, c: float, chi2: float) -> bool:
-    """Closed disk (centre x + z, radius r) meets the open chi2 ellipse of P=(a,b,c) at x."""
+def _ellipse_frame(zx: float, zy: float, a: float, b: float, c: float, chi2: float):
+    """The offset ``z`` in the chi2 ellipse's principal frame, scaled by its major semi-axis
+    ``A``: returns ``(u, v, A, B2)`` with ``u, v >= 0`` (by symmetry) and ``B2`` the squared
+    minor/major axis ratio, so the ellipse is ``u^2 + v^2 / B2 < 1``."""
     half_tr = 0.5 * (a + c)
     hd = 0.5 * (a - c)
     rr = math.sqrt(hd * hd + b * b)
@@ -298,11 +290,13 @@ def _disk_hits_ellipse_scalar(zx: float, zy: float, r: float, a: float, b: float
     else:
         vx /= nv
         vy /= nv
-    u = abs(vx * zx + vy * zy) / A
-    v = abs(-vy * zx + vx * zy) / A
-    rho = r / A
-    B = math.sqrt(l2 / l1)  # minor semi-axis relative to the major (= 1)
-    return _disk_hits_unit_ellipse(u, v, rho, B)
+    return abs(vx * zx + vy * zy) / A, abs(-vy * zx + vx * zy) / A, A, l2 / l1
+
+
+def _disk_hits_ellipse_scalar(zx: float, zy: float, r: float, a: float, b: float, c: float, chi2: float) -> bool:
+    """Closed disk (centre x + z, radius r) meets the open chi2 ellipse of P=(a,b,c) at x."""
+    u, v, A, B2 = _ellipse_frame(zx, zy, a, b, c, chi2)
+    return _disk_hits_unit_ellipse(u, v, r / A, math.sqrt(B2))
 
 
 def _disk_hits_unit_ellipse(u: float, v: float, rho: float, B: float) -> bool:
@@ -362,8 +356,8 @@ class World:
     """
 
     def __init__(self, obstacles: Sequence[Obstacle] = (), lo=(0.0, 0.0), hi=(1.0, 1.0)):
-        self.lo = _vec2(lo, "World lo")
-        self.hi = _vec2(hi, "World hi")
+        self.lo = check_vector2(lo, "World lo")
+        self.hi = check_vector2(hi, "World hi")
         if not np.all(self.hi > self.lo):
             raise ValueError(
                 f"World bounds need hi > lo in both coordinates, got lo={self.lo.tolist()}, "
@@ -1073,25 +1067,7 @@ def _poly_dist_origin(ws) -> float:
 
 def _point_ellipse_distance(zx, zy, a, b, c, chi2) -> float:
     """Euclidean distance from the point x + z to the closed chi2 ellipse (0 inside)."""
-    half_tr = 0.5 * (a + c)
-    hd = 0.5 * (a - c)
-    rr = math.sqrt(hd * hd + b * b)
-    l1 = half_tr + rr
-    l2 = (a * c - b * b) / l1
-    A = math.sqrt(chi2 * l1)
-    if hd >= 0.0:
-        vx, vy = l1 - c, b
-    else:
-        vx, vy = b, l1 - a
-    nv = math.hypot(vx, vy)
-    if nv == 0.0:
-        vx, vy = 1.0, 0.0
-    else:
-        vx /= nv
-        vy /= nv
-    u = abs(vx * zx + vy * zy) / A
-    v = abs(-vy * zx + vx * zy) / A
-    B2 = l2 / l1
+    u, v, A, B2 = _ellipse_frame(zx, zy, a, b, c, chi2)
     if u * u + v * v / B2 <= 1.0:
         return 0.0
     t = max(0.0, u - 1.0, math.sqrt(B2) * v - B2)

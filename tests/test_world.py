@@ -53,11 +53,11 @@ def test_circle_and_world_errors():
         Circle([0.5, 0.5], -0.1)
     with pytest.raises(ValueError, match="radius must be finite and > 0"):
         Circle([0.5, 0.5], 0.0)
-    with pytest.raises(ValueError, match="center must be finite"):
+    with pytest.raises(ValueError, match="center contains NaN or infinity"):
         Circle([np.nan, 0.5], 0.1)
     with pytest.raises(ValueError, match="hi > lo"):
         World([], lo=(0, 0), hi=(1, 0))
-    with pytest.raises(ValueError, match="World lo must be finite"):
+    with pytest.raises(ValueError, match="World lo contains NaN or infinity"):
         World([], lo=(np.inf, 0), hi=(1, 1))
     with pytest.raises(ValueError, match="obstacle 1 must be a ConvexPolygon or Circle"):
         World([box([0, 0], [0.1, 0.1]), "triangle"])

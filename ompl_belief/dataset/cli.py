@@ -4,52 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
+from .._argtypes import grid_shape, nonneg_int, positive_float, positive_int
+
 __all__ = ["add_dataset_commands"]
-
-
-def _pos_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
-
-
-def _pos_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
-def _shape(text: str):
-    try:
-        parts = [int(p) for p in text.lower().replace("x", ",").split(",")]
-    except ValueError:
-        parts = []
-    if len(parts) == 1:
-        parts = parts * 2
-    if len(parts) != 2 or min(parts) < 2:
-        raise argparse.ArgumentTypeError(f"shape must be N or N1xN2 with N >= 2, got {text!r}")
-    return tuple(parts)
 
 
 def _cmd_generate(args) -> int:
@@ -122,19 +81,19 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     sub.required = True
 
     g = sub.add_parser("generate", help="label random scenes with RI-RRT* (parallel, resumable)")
-    g.add_argument("--scenes", type=_pos_int, required=True, help="number of scenes in this subset")
+    g.add_argument("--scenes", type=positive_int, required=True, help="number of scenes in this subset")
     g.add_argument("--out", required=True, help="dataset directory (created; shared by subsets)")
-    g.add_argument("--workers", type=_pos_int, default=2, help="worker processes (default 2)")
-    g.add_argument("--seed", type=_nonneg_int, required=True, help="base seed")
+    g.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2)")
+    g.add_argument("--seed", type=nonneg_int, required=True, help="base seed")
     g.add_argument("--family", choices=FAMILIES, default="literature")
     g.add_argument("--split", default="train", help="split name: train, val, test, ... (default train)")
-    g.add_argument("--node-budget", type=_pos_int, default=DEFAULT_NODE_BUDGET,
+    g.add_argument("--node-budget", type=positive_int, default=DEFAULT_NODE_BUDGET,
                    help=f"RI-RRT* nodes per scene (default {DEFAULT_NODE_BUDGET})")
-    g.add_argument("--time-limit", type=_pos_float, default=DEFAULT_TIME_LIMIT,
+    g.add_argument("--time-limit", type=positive_float, default=DEFAULT_TIME_LIMIT,
                    help=f"safety cap in seconds per scene (default {DEFAULT_TIME_LIMIT:g})")
     g.add_argument("--executor", choices=EXECUTORS, default="process")
     g.add_argument("--address", default=None, help="Ray cluster address (--executor ray)")
-    g.add_argument("--shard-size", type=_pos_int, default=DEFAULT_SHARD_SIZE,
+    g.add_argument("--shard-size", type=positive_int, default=DEFAULT_SHARD_SIZE,
                    help=f"scenes per shard (default {DEFAULT_SHARD_SIZE})")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_cmd_generate)
@@ -145,7 +104,7 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="PNG file to write")
     s.add_argument("--split", default=None)
     s.add_argument("--family", default=None)
-    s.add_argument("--shape", type=_shape, default=(64, 64), help="N or N1xN2 (default 64x64)")
+    s.add_argument("--shape", type=grid_shape, default=(64, 64), help="N or N1xN2 (default 64x64)")
     s.set_defaults(func=_cmd_show)
 
     t = sub.add_parser("stats", help="print the dataset summary")
