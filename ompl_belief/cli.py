@@ -1,4 +1,4 @@
-"""Command line: ``ompl-belief demo | plan | doctor | dataset ...``."""
+"""Command line: ``ompl-belief demo | plan | doctor | dataset ... | train | evaluate``."""
 
 from __future__ import annotations
 
@@ -125,8 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
     doctor.set_defaults(func=cmd_doctor)
 
     from .dataset.cli import add_dataset_commands
+    from .learning.cli import add_learning_commands
 
     add_dataset_commands(sub)
+    add_learning_commands(sub)
     return parser
 
 

@@ -1,0 +1,463 @@
+"""Weights files of the U-Net (format ``ompl-belief/unet-weights@1``) and the packaged default.
+
+File format
+-----------
+A weights file is ``torch.save`` of a plain ``dict`` (no pickled classes, so it loads with
+``torch.load(path, weights_only=True)``)::
+
+    {"format":     "ompl-belief/unet-weights@1",
+     "state_dict": {parameter name: float32 tensor},       # UNet.state_dict()
+     "meta":       {...}}                                  # see REQUIRED_META
+
+``meta`` holds (all plain JSON-like values):
+
+==================  ==============================================================================
+``architecture``    ``"UNet"``
+``config``          :meth:`UNetConfig.to_dict` (depth, base_channels, in_channels, ...)
+``grid``            ``[N1, N2]`` the model was trained on (axis 0 = x, see ``encoding.py``)
+``encoding_version`` :data:`~ompl_belief.learning.encoding.ENCODING_VERSION` of the inputs
+``channels``        ``"O/T/I"``
+``output``          ``"logits"`` (apply a sigmoid for the density)
+``num_params``      ``sum(p.numel() for p in model.parameters())``
+``state_sha256``    SHA-256 of the state (see :func:`state_sha256`)
+``package``         ``"ompl-belief"``; ``package_version``, ``torch_version``
+``dataset``         identity of the training data (manifest subsets, counts, shard digests)
+``recipe``          training recipe (epochs, batch size, lr schedule, seed, best epoch, ...)
+``metrics``         validation metrics of these weights (BCE, IoU, Dice, coverage, ...)
+==================  ==============================================================================
+
+Files are written atomically (temporary file, fsync, ``os.replace``). :func:`load_weights`
+validates everything and raises :class:`WeightsError` (a ``ValueError``) with a message that
+names the file and the fix.
+
+Default weights (torchvision style)
+-----------------------------------
+``UNet_Weights.DEFAULT`` points to the packaged file ``ompl_belief/learning/weights/
+unet_default.pt``; ``unet(weights="DEFAULT")`` and :func:`load_default_model` load it (a clear
+``FileNotFoundError`` explains how to produce it with ``ompl-belief train`` while it is absent).
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import io
+import os
+import pickle
+import zipfile
+from dataclasses import dataclass, field
+from typing import Optional, Tuple, Union
+
+import torch
+
+from .encoding import CHANNELS, ENCODING_VERSION, GRID_DEFAULT
+from .model import UNet, UNetConfig, check_grid
+
+__all__ = [
+    "WEIGHTS_FORMAT",
+    "REQUIRED_META",
+    "WeightsError",
+    "Weights",
+    "UNet_Weights",
+    "get_weight",
+    "unet",
+    "load_default_model",
+    "save_weights",
+    "load_weights",
+    "state_sha256",
+    "DEFAULT_WEIGHTS_PATH",
+]
+
+WEIGHTS_FORMAT = "ompl-belief/unet-weights@1"
+
+#: Meta fields every weights file must carry.
+REQUIRED_META = (
+    "architecture", "config", "grid", "encoding_version", "channels", "output", "num_params",
+    "state_sha256", "package", "package_version", "torch_version", "dataset", "recipe", "metrics",
+)
+
+_CHANNELS = "/".join(CHANNELS)
+_WEIGHTS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "weights")
+#: Where the packaged default model lives (present once it has been trained and shipped).
+DEFAULT_WEIGHTS_PATH = os.path.join(_WEIGHTS_DIR, "unet_default.pt")
+
+_RETRAIN = ("re-create it with `ompl-belief train DATA --out RUN` (the weights are RUN/best.pt) "
+            "or copy an intact file")
+
+
+class WeightsError(ValueError):
+    """A weights file is corrupt, truncated, of another format or does not match the model."""
+
+
+def state_sha256(state_dict) -> str:
+    """Hex SHA-256 of a state_dict: over the sorted keys, each key's dtype, shape and bytes.
+
+    Independent of the file container (so equal weights give equal digests whatever wrote them).
+    """
+    h = hashlib.sha256()
+    for key in sorted(state_dict):
+        t = state_dict[key].detach().to("cpu").contiguous()
+        h.update(key.encode())
+        h.update(str(t.dtype).encode())
+        h.update(repr(tuple(t.shape)).encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def _package_version() -> str:
+    try:
+        from .. import __version__
+    except ImportError:  # pragma: no cover
+        return "unknown"
+    return __version__
+
+
+def _atomic_write(path: str, data: bytes) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_torch_save(obj, path: str) -> None:
+    """``torch.save(obj)`` to ``path`` atomically (a kill leaves the old file or the new one)."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    _atomic_write(path, buf.getvalue())
+
+
+def save_weights(path: str, model: UNet, *, grid=GRID_DEFAULT, dataset: Optional[dict] = None,
+                 recipe: Optional[dict] = None, metrics: Optional[dict] = None,
+                 state_dict=None) -> dict:
+    """Write a weights file for ``model`` (or for ``state_dict``, with ``model``'s config).
+
+    Parameters
+    ----------
+    path : str
+        Output file (written atomically; parent directories are created).
+    model : UNet
+        Provides the architecture config (and the weights unless ``state_dict`` is given).
+    grid : (N1, N2)
+        Grid the model was trained on; must be divisible by ``2**depth``.
+    dataset, recipe, metrics : dict, optional
+        Plain JSON-like metadata (see the module docstring).
+    state_dict : mapping, optional
+        Weights to store instead of ``model.state_dict()`` (e.g. the best epoch's).
+
+    Returns
+    -------
+    meta : dict
+        The metadata written.
+    """
+    grid = check_grid(grid, model.config.depth)
+    state = model.state_dict() if state_dict is None else state_dict
+    state = {k: v.detach().to("cpu").clone().contiguous() for k, v in state.items()}
+    num_params = sum(p.numel() for p in model.parameters())
+    meta = {
+        "architecture": "UNet",
+        "config": model.config.to_dict(),
+        "grid": [int(grid[0]), int(grid[1])],
+        "encoding_version": int(ENCODING_VERSION),
+        "channels": _CHANNELS,
+        "output": "logits",
+        "num_params": int(num_params),
+        "state_sha256": state_sha256(state),
+        "package": "ompl-belief",
+        "package_version": _package_version(),
+        "torch_version": str(torch.__version__),
+        "dataset": dict(dataset or {}),
+        "recipe": dict(recipe or {}),
+        "metrics": dict(metrics or {}),
+    }
+    atomic_torch_save({"format": WEIGHTS_FORMAT, "state_dict": state, "meta": meta}, path)
+    return meta
+
+
+def _read(path: str) -> dict:
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"weights file {path} does not exist")
+    size = os.path.getsize(path)
+    if size == 0:
+        raise WeightsError(f"weights file {path} is empty (truncated write?); {_RETRAIN}")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise WeightsError(
+            f"weights file {path} cannot be loaded safely ({first}): it is corrupt or holds "
+            f"pickled objects that are not plain tensors/containers, so it is not an "
+            f"{WEIGHTS_FORMAT} file; {_RETRAIN}"
+        ) from None
+    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError, KeyError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise WeightsError(
+            f"weights file {path} ({size} bytes) is truncated or corrupt ({first}); {_RETRAIN}"
+        ) from None
+    if not isinstance(obj, dict) or "format" not in obj:
+        raise WeightsError(f"{path} is a torch file but not an {WEIGHTS_FORMAT} weights file "
+                           f"(no 'format' entry); {_RETRAIN}")
+    if obj["format"] != WEIGHTS_FORMAT:
+        raise WeightsError(
+            f"weights file {path} has format {obj['format']!r}, this version of ompl-belief "
+            f"reads {WEIGHTS_FORMAT!r}; install the version that wrote it or retrain "
+            "(`ompl-belief train DATA --out RUN`)"
+        )
+    for key in ("state_dict", "meta"):
+        if not isinstance(obj.get(key), dict):
+            raise WeightsError(f"weights file {path} has no {key!r} dict; {_RETRAIN}")
+    return obj
+
+
+def _mismatch(name: str, expected, got) -> WeightsError:
+    return WeightsError(f"The parameter {name!r} expected value {expected!r} but got {got!r} instead.")
+
+
+def load_weights(path: str, *, grid=None, config: Optional[UNetConfig] = None
+                 ) -> Tuple[UNet, dict]:
+    """Load and validate a weights file.
+
+    Parameters
+    ----------
+    path : str
+        Weights file written by :func:`save_weights` (e.g. ``RUN/best.pt``).
+    grid : (N1, N2), optional
+        If given, must equal the grid the weights were trained on.
+    config : UNetConfig, optional
+        If given, must equal the stored architecture.
+
+    Returns
+    -------
+    model : UNet
+        In ``eval()`` mode, float32, on the CPU, with ``model.grid`` (the training grid, a
+        tuple) and ``model.meta`` set.
+    meta : dict
+        The file's metadata.
+
+    Raises
+    ------
+    FileNotFoundError
+        The file does not exist.
+    WeightsError
+        Truncated or corrupt file, another format, encoding version or channel mismatch, a grid
+        or architecture that does not match the state_dict (or the requested ``grid`` /
+        ``config``), a ``num_params`` or ``state_sha256`` mismatch. Every message names the file.
+    """
+    path = os.fspath(path)
+    obj = _read(path)
+    meta, state = obj["meta"], obj["state_dict"]
+    missing = [k for k in REQUIRED_META if k not in meta]
+    if missing:
+        raise WeightsError(f"weights file {path} lacks meta fields {missing}; {_RETRAIN}")
+    if meta["architecture"] != "UNet":
+        raise WeightsError(f"weights file {path} holds a {meta['architecture']!r}, not a UNet")
+    if meta["encoding_version"] != ENCODING_VERSION:
+        raise WeightsError(
+            f"weights file {path} was trained on encoding version {meta['encoding_version']}, "
+            f"this version of ompl-belief encodes problems with version {ENCODING_VERSION}: the "
+            "inputs would not mean what the model learned; retrain on a dataset rendered by "
+            "this version (`ompl-belief train DATA --out RUN`) or install the matching version"
+        )
+    if meta["channels"] != _CHANNELS:
+        raise WeightsError(f"weights file {path} expects input channels {meta['channels']!r}, "
+                           f"this encoding produces {_CHANNELS!r}")
+    try:
+        stored_cfg = UNetConfig.from_dict(dict(meta["config"]))
+    except (TypeError, ValueError) as exc:
+        raise WeightsError(f"weights file {path} has an invalid architecture config: {exc}") from None
+    if config is not None and config != stored_cfg:
+        diff = {k: (v, getattr(config, k)) for k, v in stored_cfg.to_dict().items()
+                if getattr(config, k) != v}
+        name, (exp, got) = next(iter(diff.items()))
+        raise WeightsError(f"weights file {path}: " + str(_mismatch(name, exp, got)))
+    try:
+        stored_grid = check_grid(meta["grid"], stored_cfg.depth)
+    except ValueError as exc:
+        raise WeightsError(f"weights file {path} records an invalid grid: {exc}") from None
+    if grid is not None and tuple(int(g) for g in grid) != stored_grid:
+        raise WeightsError(
+            f"weights file {path} was trained on grid {stored_grid[0]}x{stored_grid[1]}, "
+            f"requested grid {int(grid[0])}x{int(grid[1])}; encode problems at the training grid "
+            "(pass grid=None) or train at the grid you need"
+        )
+    model = UNet(stored_cfg)
+    expected = model.state_dict()
+    unexpected = sorted(set(state) - set(expected))
+    absent = sorted(set(expected) - set(state))
+    shapes = [f"{k}: file {tuple(state[k].shape)} vs config {tuple(expected[k].shape)}"
+              for k in sorted(set(state) & set(expected))
+              if tuple(state[k].shape) != tuple(expected[k].shape)]
+    if unexpected or absent or shapes:
+        parts = []
+        if absent:
+            parts.append(f"missing {absent[:3]}")
+        if unexpected:
+            parts.append(f"unexpected {unexpected[:3]}")
+        if shapes:
+            parts.append(f"shape mismatch {shapes[:3]}")
+        raise WeightsError(
+            f"weights file {path}: the state_dict does not match its recorded architecture "
+            f"{stored_cfg} ({'; '.join(parts)}); the file is inconsistent, {_RETRAIN}"
+        )
+    num_params = model.num_params
+    if meta["num_params"] != num_params:
+        raise WeightsError(f"weights file {path} records num_params={meta['num_params']} but its "
+                           f"architecture has {num_params}; {_RETRAIN}")
+    digest = state_sha256(state)
+    if digest != meta["state_sha256"]:
+        raise WeightsError(f"weights file {path}: the weights' SHA-256 {digest[:12]}... does not "
+                           f"match the recorded {str(meta['state_sha256'])[:12]}... (modified or "
+                           f"corrupt); {_RETRAIN}")
+    bad_dtype = [k for k, v in state.items() if v.is_floating_point() and v.dtype != torch.float32]
+    if bad_dtype:
+        raise WeightsError(f"weights file {path}: tensors {bad_dtype[:3]} are not float32")
+    model.load_state_dict(state)
+    model.eval()
+    model.grid = stored_grid
+    model.meta = meta
+    return model, meta
+
+
+# ---------------------------------------------------------------------------- torchvision style
+
+
+@dataclass(eq=False)
+class Weights:
+    """One set of packaged weights.
+
+    Attributes
+    ----------
+    filename : str
+        File name inside ``ompl_belief/learning/weights/``.
+    config : UNetConfig
+        Architecture the file must hold.
+    grid : (N1, N2)
+        Training grid.
+    meta : dict
+        Static description (``channels``, ``encoding_version``, ``_docs``); the full metadata
+        (metrics, recipe, dataset) is in the file, see :meth:`load`.
+    """
+
+    filename: str
+    config: UNetConfig
+    grid: Tuple[int, int]
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def path(self) -> str:
+        return os.path.join(_WEIGHTS_DIR, self.filename)
+
+    def exists(self) -> bool:
+        return os.path.isfile(self.path)
+
+    def load(self) -> Tuple[UNet, dict]:
+        """``(model, meta)`` from the packaged file, checked against this entry's config/grid."""
+        if not self.exists():
+            raise FileNotFoundError(
+                f"the packaged U-Net weights {self.path} do not exist yet: they are produced by "
+                f"training, e.g. `ompl-belief train ompl_belief/data/belief-paths-v1 --out RUN "
+                f"--grid {self.grid[0]}x{self.grid[1]} --depth {self.config.depth} "
+                f"--base-channels {self.config.base_channels}` and then copying RUN/best.pt to "
+                f"{self.path}; until then load your own run with "
+                "ompl_belief.learning.load_weights('RUN/best.pt')"
+            )
+        return load_weights(self.path, grid=self.grid, config=self.config)
+
+
+class UNet_Weights(enum.Enum):  # noqa: N801 - torchvision naming (ResNet18_Weights)
+    """Packaged weights of the path-density U-Net (``UNet_Weights.DEFAULT`` is the recommended).
+
+    ``LITERATURE64_V1``: trained with ``ompl-belief train`` on the literature scenes of the
+    packaged dataset ``belief-paths-v1`` at 64x64, default :class:`UNetConfig`.
+    """
+
+    LITERATURE64_V1 = Weights(
+        filename="unet_default.pt",
+        config=UNetConfig(),
+        grid=tuple(GRID_DEFAULT),
+        meta={"channels": _CHANNELS, "encoding_version": ENCODING_VERSION,
+              "dataset": "belief-paths-v1 train/literature",
+              "_docs": "U-Net path density trained on RI-RRT* tubes of literature scenes."},
+    )
+    DEFAULT = LITERATURE64_V1
+
+    @classmethod
+    def verify(cls, obj) -> "UNet_Weights":
+        """Accept a member or its name (``"DEFAULT"``, ``"UNet_Weights.DEFAULT"``); else raise."""
+        if obj is None or isinstance(obj, cls):
+            return obj
+        if isinstance(obj, str):
+            return get_weight(obj)
+        raise TypeError(f"Invalid Weight class provided; expected {cls.__name__} but received "
+                        f"{type(obj).__name__}.")
+
+    @property
+    def meta(self) -> dict:
+        return self.value.meta
+
+    def load(self) -> Tuple[UNet, dict]:
+        return self.value.load()
+
+
+def get_weight(name: str) -> UNet_Weights:
+    """The :class:`UNet_Weights` member named ``name`` (``"DEFAULT"`` or ``"UNet_Weights.X"``).
+
+    Raises
+    ------
+    ValueError
+        ``"Invalid weight name provided: '...'"`` for an unknown name.
+    """
+    text = str(name)
+    enum_name, _, member = text.rpartition(".")
+    if enum_name not in ("", UNet_Weights.__name__) or member not in UNet_Weights.__members__:
+        raise ValueError(f"Invalid weight name provided: '{name}'; known: "
+                         f"{[f'UNet_Weights.{m}' for m in UNet_Weights.__members__]}")
+    return UNet_Weights[member]
+
+
+def unet(*, weights: Union[UNet_Weights, str, None] = None, **kwargs) -> UNet:
+    """Build a :class:`UNet`, optionally with packaged weights (torchvision builder style).
+
+    Args:
+        weights: ``None`` (random initialisation), a :class:`UNet_Weights` member or its name
+            (``"DEFAULT"``), or the path of a weights file (``"RUN/best.pt"``).
+        **kwargs: :class:`UNetConfig` fields. With ``weights`` they must agree with the stored
+            architecture (``ValueError`` ``"The parameter 'depth' expected value 3 but got 4
+            instead."`` otherwise).
+
+    Returns:
+        The model (``eval()`` mode when weights are loaded, with ``model.grid`` and
+        ``model.meta`` set).
+
+    Raises:
+        FileNotFoundError: the packaged weights file does not exist yet (the message says how
+            to produce it with ``ompl-belief train``).
+    """
+    if weights is None:
+        return UNet(UNetConfig(**kwargs))
+    if isinstance(weights, (str, os.PathLike)) and (os.sep in os.fspath(weights)
+                                                   or os.fspath(weights).endswith(".pt")):
+        model, meta = load_weights(os.fspath(weights))
+        stored = UNetConfig.from_dict(dict(meta["config"]))
+    else:
+        w = UNet_Weights.verify(weights)
+        stored = w.value.config
+        for k, v in kwargs.items():
+            if not hasattr(stored, k):
+                raise ValueError(f"unknown UNetConfig field {k!r}")
+            if getattr(stored, k) != v:
+                raise _mismatch(k, getattr(stored, k), v)
+        model, meta = w.load()
+    for k, v in kwargs.items():
+        if getattr(stored, k, object()) != v:
+            raise _mismatch(k, getattr(stored, k, None), v)
+    return model
+
+
+def load_default_model() -> UNet:
+    """One-line loading of the packaged default model: ``unet(weights=UNet_Weights.DEFAULT)``."""
+    return unet(weights=UNet_Weights.DEFAULT)
