@@ -45,6 +45,8 @@ _LAZY = {
     "predict_problem": "inference",
     "predict_images": "inference",
     "add_learning_commands": "cli",
+    "plot_predictions": "figures",
+    "plot_circle_study": "figures",
 }
 
 #: Exported names that differ from the attribute in their module: the training function is

@@ -8,7 +8,7 @@ import sys
 
 from .._argtypes import grid_shape, nonneg_int, positive_float, positive_int
 
-__all__ = ["add_learning_commands"]
+__all__ = ["add_learning_commands", "add_figure_commands"]
 
 
 def _cmd_train(args) -> int:
@@ -115,3 +115,73 @@ def add_learning_commands(subparsers) -> None:
     e.add_argument("--json", action="store_true", help="print the metrics as JSON")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_evaluate)
+
+    add_figure_commands(subparsers)
+
+
+def _load_model(weights: str):
+    """A weights file, or a packaged entry name (``DEFAULT``) as in ``evaluate``."""
+    import os
+
+    from .weights import load_weights, unet
+
+    if os.path.exists(weights) or os.sep in weights or weights.endswith(".pt"):
+        return load_weights(weights)[0]
+    return unet(weights=weights)
+
+
+def _cmd_figures(args) -> int:
+    import os
+
+    import numpy as np
+
+    from ..dataset.format import DatasetError
+    from ..dataset.loader import load_examples
+    from .figures import plot_circle_study, plot_predictions
+    from .weights import WeightsError
+
+    try:
+        model = _load_model(args.weights)
+        examples = load_examples(args.data, args.split, args.family)
+        if not examples:
+            raise DatasetError(f"no examples in split {args.split!r} family {args.family!r} "
+                               f"of {args.data}")
+        rng = np.random.default_rng(args.seed)
+        count = min(args.count, len(examples))
+        picked = sorted(rng.choice(len(examples), size=count, replace=False).tolist())
+        chosen = [examples[k] for k in picked]
+        os.makedirs(args.out, exist_ok=True)
+        pred = plot_predictions(model, chosen, os.path.join(args.out, "predictions.png"),
+                                threshold=args.threshold)
+        circle = plot_circle_study(model, chosen[0].problem, args.seed,
+                                   os.path.join(args.out, "circle_study.png"),
+                                   radius=args.radius, threshold=args.threshold)
+    except (DatasetError, WeightsError, FileNotFoundError) as err:
+        print(f"ompl-belief figures: error: {err}", file=sys.stderr)
+        return 2
+    print(pred)
+    print(circle)
+    return 0
+
+
+def add_figure_commands(subparsers) -> None:
+    """Register ``figures`` (prediction vs label, circle study) on an ``argparse`` subparsers
+    object; sets ``func(args) -> int``."""
+    f = subparsers.add_parser(
+        "figures", help="prediction-vs-label and circle-study PNGs of weights on a dataset")
+    f.add_argument("weights", metavar="WEIGHTS",
+                   help="weights file (RUN/best.pt) or DEFAULT for the packaged model")
+    f.add_argument("data", metavar="DATA", help="dataset directory")
+    f.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory: predictions.png, circle_study.png")
+    f.add_argument("--split", default="test", help="default test")
+    f.add_argument("--family", choices=("literature", "circle"), default="literature",
+                   help="scene family (default literature)")
+    f.add_argument("--count", type=positive_int, default=4,
+                   help="examples (rows) of predictions.png (default 4)")
+    f.add_argument("--seed", type=nonneg_int, default=1,
+                   help="picks the examples and the circle of the circle study (default 1)")
+    f.add_argument("--radius", type=positive_float, default=0.1,
+                   help="circle radius of the circle study (default 0.1)")
+    f.add_argument("--threshold", type=float, default=0.5, help="density threshold (default 0.5)")
+    f.set_defaults(func=_cmd_figures)
