@@ -107,6 +107,8 @@ from typing import Dict, Iterable, List, Optional
 
 import numpy as np
 
+from .._io import atomic_write_bytes
+
 __all__ = [
     "FORMAT",
     "MANIFEST",
@@ -155,28 +157,6 @@ class CorruptShardError(DatasetError):
 # ---------------------------------------------------------------------------- files
 
 
-def atomic_write_bytes(path: str, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: temporary file, fsync, ``os.replace``, dir fsync.
-
-    A reader (or a rerun after a kill) sees either the old file or the complete new one.
-    """
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
 
 
 def sha256_file(path: str) -> str:

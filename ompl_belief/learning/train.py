@@ -45,6 +45,7 @@ Outputs in ``OUT``
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
 import os
@@ -56,6 +57,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .._io import atomic_write_bytes
 from .encoding import ENCODING_VERSION
 from .inference import num_threads
 from .model import UNet, UNetConfig, check_grid
@@ -200,18 +202,15 @@ def _plot(history, path, best_epoch):
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=100)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    os.replace(tmp, path)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def _write_json(path, obj):
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=1, sort_keys=True, allow_nan=True)
-        fh.write("\n")
-    os.replace(tmp, path)
+    text = json.dumps(obj, indent=1, sort_keys=True, allow_nan=True) + "\n"
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def train(data_root: str, out_dir: str, *, epochs: int, batch_size: int = 32, lr: float = 1e-4,

@@ -50,6 +50,7 @@ from typing import Optional, Tuple, Union
 
 import torch
 
+from .._io import atomic_write_bytes
 from .encoding import CHANNELS, ENCODING_VERSION, GRID_DEFAULT
 from .model import UNet, UNetConfig, check_grid
 
@@ -112,22 +113,11 @@ def _package_version() -> str:
     return __version__
 
 
-def _atomic_write(path: str, data: bytes) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def atomic_torch_save(obj, path: str) -> None:
     """``torch.save(obj)`` to ``path`` atomically (a kill leaves the old file or the new one)."""
     buf = io.BytesIO()
     torch.save(obj, buf)
-    _atomic_write(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def save_weights(path: str, model: UNet, *, grid=GRID_DEFAULT, dataset: Optional[dict] = None,
