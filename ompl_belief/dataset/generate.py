@@ -74,7 +74,7 @@ __all__ = [
 FAMILIES = ("literature", "circle")
 EXECUTORS = ("process", "serial", "ray")
 DEFAULT_SHARD_SIZE = 256
-DEFAULT_NODE_BUDGET = 2000
+DEFAULT_NODE_BUDGET = 6000  # justified by benchmarks/convergence.py (see the data card)
 DEFAULT_TIME_LIMIT = 120.0
 #: Import path ``module:function`` of the labelling function (``planning.plan``'s signature).
 DEFAULT_LABELLER = "ompl_belief.planning:plan"
