@@ -20,8 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import time
 
 import torch
 
@@ -30,16 +28,11 @@ from ompl_belief.learning import UNet, UNetConfig, encode_problem
 from ompl_belief.learning.inference import encode_batch, num_threads, predict_images
 from ompl_belief.problem import literature_scene
 
+from _timing import median_seconds  # noqa: E402  (sibling script module)
+
 
 def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return 1e3 * statistics.median(ts)
+    return 1e3 * median_seconds(fn, repeats, warmup)
 
 
 def main() -> None:

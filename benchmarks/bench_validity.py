@@ -27,18 +27,14 @@ from ompl_belief._ompl import ob  # noqa: E402
 from ompl_belief.validity import BeliefMotionValidator, BeliefValidityChecker  # noqa: E402
 from ompl_belief.world import ConvexPolygon, World  # noqa: E402
 
+from _timing import median_seconds  # noqa: E402  (sibling script module)
+
 CHI2 = 4.605
 W3 = np.array([1e-3, 0.0, 1e-3])
 
 
 def median_us(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts)) * 1e6
+    return 1e6 * median_seconds(fn, repeats)
 
 
 def random_edges(rng, world, n, max_len=0.3, p_lo=1e-6, p_hi=1e-3):
