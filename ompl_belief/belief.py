@@ -40,6 +40,7 @@ __all__ = [
     "edge_cost_scalar",
     "lossless_refinement",
     "lossless_refinement_scalar",
+    "cov_from_axes",
     "ellipse_axes",
     "steering_distance",
 ]
@@ -273,6 +274,12 @@ def lossless_refinement(prior3: np.ndarray, post3: np.ndarray) -> np.ndarray:
     for i in range(flat_a.shape[0]):
         flat_o[i] = lossless_refinement_scalar(tuple(flat_a[i]), tuple(flat_b[i]))
     return out
+
+
+def cov_from_axes(l1, l2, c, s):
+    """Packed covariance ``R diag(l1, l2) R^T`` for a rotation with ``cos = c``, ``sin = s``;
+    plain arithmetic, so floats and numpy arrays both work."""
+    return (l1 * c * c + l2 * s * s, (l1 - l2) * c * s, l1 * s * s + l2 * c * c)
 
 
 def ellipse_axes(p3, chi2: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:

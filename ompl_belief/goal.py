@@ -8,6 +8,7 @@ import math
 from typing import Optional
 
 from ._ompl import ob, ou
+from .belief import cov_from_axes
 from .space import read_state, write_state
 
 __all__ = ["BeliefGoal"]
@@ -67,9 +68,7 @@ class BeliefGoal(ob.GoalSampleableRegion):
         l2 = math.exp(self.rng.uniformReal(self._log_lo, self._log_hi))
         th = self.rng.uniformReal(0.0, math.pi)
         co, si_ = math.cos(th), math.sin(th)
-        a = l1 * co * co + l2 * si_ * si_
-        b = (l1 - l2) * co * si_
-        c = l1 * si_ * si_ + l2 * co * co
+        a, b, c = cov_from_axes(l1, l2, co, si_)
         hx = math.sqrt(self.chi2 * a)
         hy = math.sqrt(self.chi2 * c)
         x = self.rng.uniformReal(self._lo[0] + hx, self._hi[0] - hx)

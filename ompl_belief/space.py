@@ -15,7 +15,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from ._ompl import ob, ou
-from .belief import check_covariance
+from .belief import check_covariance, cov_from_axes
 
 __all__ = [
     "BeliefStateSpace",
@@ -162,7 +162,7 @@ class BeliefStateSampler(ob.StateSampler):
         th = g.uniform(0.0, math.pi, size=n)
         c, s = np.cos(th), np.sin(th)
         l1, l2 = lam[:, 0], lam[:, 1]
-        P3 = np.stack([l1 * c * c + l2 * s * s, (l1 - l2) * c * s, l1 * s * s + l2 * c * c], -1)
+        P3 = np.stack(cov_from_axes(l1, l2, c, s), -1)
         return X, P3
 
     def _random_cov(self) -> Tuple[float, float, float]:
@@ -170,7 +170,7 @@ class BeliefStateSampler(ob.StateSampler):
         l2 = math.exp(self.rng.uniformReal(self._log_lo, self._log_hi))
         th = self.rng.uniformReal(0.0, math.pi)
         c, s = math.cos(th), math.sin(th)
-        return (l1 * c * c + l2 * s * s, (l1 - l2) * c * s, l1 * s * s + l2 * c * c)
+        return cov_from_axes(l1, l2, c, s)
 
     def sampleUniform(self, state) -> None:
         self.calls += 1
