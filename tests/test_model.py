@@ -101,6 +101,28 @@ def test_default_config_is_small():
     assert 50_000 < m.num_params < 500_000  # a few 100k at most (about 1.2 MB as float32)
 
 
+def test_channels_last_layout_is_transparent():
+    """Weights/feature maps are NHWC internally; inputs of either layout give the same logits,
+    the output is standard-contiguous and the state digest ignores strides."""
+    m = _model().eval()
+    assert all(p.is_contiguous(memory_format=torch.channels_last)
+               for p in m.parameters() if p.dim() == 4)
+    x = torch.rand(2, 3, 16, 16, generator=torch.Generator().manual_seed(3))
+    with torch.inference_mode():
+        a = m(x)
+        b = m(x.contiguous(memory_format=torch.channels_last))
+    assert a.is_contiguous() and a.shape == (2, 1, 16, 16)
+    assert torch.equal(a, b)
+    ref = UNet(m.config)  # same weights copied into a plain NCHW (row-major) state
+    plain = {k: v.contiguous() for k, v in m.state_dict().items()}
+    ref.load_state_dict(plain)
+    ref = ref.to(memory_format=torch.contiguous_format)
+    assert all(p.is_contiguous() for p in ref.parameters())
+    assert state_sha256(plain) == state_sha256(m.state_dict()) == state_sha256(ref.state_dict())
+    with torch.inference_mode():
+        torch.testing.assert_close(ref(x), a, rtol=0, atol=1e-5)
+
+
 # ---------------------------------------------------------------------------- inference
 
 

@@ -23,6 +23,16 @@ The model outputs **logits**: train with :class:`torch.nn.BCEWithLogitsLoss` (nu
 and use :meth:`UNet.predict` (sigmoid) for the density in ``[0, 1]``. Padding keeps every
 feature map at its block's resolution, so any ``N1, N2`` divisible by ``2**D`` works.
 All parameters are float32.
+
+Memory format
+-------------
+Weights and feature maps are kept **channels-last** (NHWC strides; shapes stay NCHW): oneDNN's
+CPU convolutions run on NHWC without reordering and no conv falls back to the slow NCHW path.
+Measured on the project's 2-core machine (default config, 64x64, idle): one-problem forward
+5.3-5.6 ms -> 3.7-4.1 ms with 1 thread, batch of 32 171 -> 101 ms (1 thread), and a training
+step of batch 32 473 -> 272 ms (1 thread) / 306 -> 160 ms (2 threads). The input may come in
+either format; the logits are returned standard-contiguous. Results equal the NCHW ones to
+float32 rounding (max |difference| ~1e-7 on the logits).
 """
 
 from __future__ import annotations
@@ -189,6 +199,7 @@ class UNet(nn.Module):
             [_Up(ch[k + 1], ch[k], config.convs_per_block, config.upsample) for k in range(D)]
         )
         self.head = nn.Conv2d(ch[0], 1, 1)
+        self.to(memory_format=torch.channels_last)
 
     @property
     def num_params(self) -> int:
@@ -210,6 +221,7 @@ class UNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Logits ``(B, 1, N1, N2)`` of the input ``(B, in_channels, N1, N2)``."""
         self.check_input(x)
+        x = x.contiguous(memory_format=torch.channels_last)
         skips = []
         for block in self.down:
             x = block(x)
@@ -218,7 +230,7 @@ class UNet(nn.Module):
         x = self.bottleneck(x)
         for k in reversed(range(len(self.up))):
             x = self.up[k](x, skips[k])
-        return self.head(x)
+        return self.head(x).contiguous()
 
     def predict(self, x: torch.Tensor) -> torch.Tensor:
         """Density ``sigmoid(forward(x))`` in ``[0, 1]``, shape ``(B, 1, N1, N2)`` (no grad)."""

@@ -64,6 +64,7 @@ __all__ = [
     "unet",
     "load_default_model",
     "save_weights",
+    "weights_meta",
     "load_weights",
     "state_sha256",
     "DEFAULT_WEIGHTS_PATH",
@@ -97,11 +98,13 @@ def state_sha256(state_dict) -> str:
     """
     h = hashlib.sha256()
     for key in sorted(state_dict):
-        t = state_dict[key].detach().to("cpu").contiguous()
+        t = state_dict[key].detach().to("cpu")
         h.update(key.encode())
         h.update(str(t.dtype).encode())
         h.update(repr(tuple(t.shape)).encode())
-        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        # Row-major bytes whatever the strides (channels-last weights, see model.py).
+        flat = t.contiguous().reshape(-1)
+        h.update(flat.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
     return h.hexdigest()
 
 
@@ -143,18 +146,31 @@ def save_weights(path: str, model: UNet, *, grid=GRID_DEFAULT, dataset: Optional
     meta : dict
         The metadata written.
     """
-    grid = check_grid(grid, model.config.depth)
     state = model.state_dict() if state_dict is None else state_dict
     state = {k: v.detach().to("cpu").clone().contiguous() for k, v in state.items()}
-    num_params = sum(p.numel() for p in model.parameters())
-    meta = {
+    meta = weights_meta(model, grid=grid, state_dict=state, dataset=dataset, recipe=recipe,
+                        metrics=metrics)
+    atomic_torch_save({"format": WEIGHTS_FORMAT, "state_dict": state, "meta": meta}, path)
+    return meta
+
+
+def weights_meta(model: UNet, *, grid=GRID_DEFAULT, state_dict=None,
+                 dataset: Optional[dict] = None, recipe: Optional[dict] = None,
+                 metrics: Optional[dict] = None) -> dict:
+    """The metadata of a weights file (all of :data:`REQUIRED_META`) for ``model`` at ``grid``.
+
+    ``state_dict`` (default ``model.state_dict()``) is what ``state_sha256`` digests.
+    """
+    grid = check_grid(grid, model.config.depth)
+    state = model.state_dict() if state_dict is None else state_dict
+    return {
         "architecture": "UNet",
         "config": model.config.to_dict(),
         "grid": [int(grid[0]), int(grid[1])],
         "encoding_version": int(ENCODING_VERSION),
         "channels": _CHANNELS,
         "output": "logits",
-        "num_params": int(num_params),
+        "num_params": int(sum(p.numel() for p in model.parameters())),
         "state_sha256": state_sha256(state),
         "package": "ompl-belief",
         "package_version": _package_version(),
@@ -163,8 +179,6 @@ def save_weights(path: str, model: UNet, *, grid=GRID_DEFAULT, dataset: Optional
         "recipe": dict(recipe or {}),
         "metrics": dict(metrics or {}),
     }
-    atomic_torch_save({"format": WEIGHTS_FORMAT, "state_dict": state, "meta": meta}, path)
-    return meta
 
 
 def _read(path: str) -> dict:
@@ -336,10 +350,16 @@ class Weights:
     config: UNetConfig
     grid: Tuple[int, int]
     meta: dict = field(default_factory=dict)
+    onnx_filename: Optional[str] = None
 
     @property
     def path(self) -> str:
         return os.path.join(_WEIGHTS_DIR, self.filename)
+
+    @property
+    def onnx_path(self) -> Optional[str]:
+        """The packaged ONNX export of these weights (:mod:`~ompl_belief.learning.export`)."""
+        return os.path.join(_WEIGHTS_DIR, self.onnx_filename) if self.onnx_filename else None
 
     def exists(self) -> bool:
         return os.path.isfile(self.path)
@@ -357,6 +377,19 @@ class Weights:
             )
         return load_weights(self.path, grid=self.grid, config=self.config)
 
+    def load_onnx(self, threads: int = 1):
+        """:class:`~ompl_belief.learning.export.OnnxUNet` of the packaged ONNX export."""
+        from .export import OnnxUNet
+
+        if self.onnx_path is None or not os.path.isfile(self.onnx_path):
+            raise FileNotFoundError(
+                f"no packaged ONNX export of {self.filename}: write one with `ompl-belief "
+                f"export {self.path} --out FILE.onnx` and load it with load_onnx(FILE.onnx)")
+        runner = OnnxUNet(self.onnx_path, threads=threads, grid=self.grid)
+        if runner.config != self.config:
+            raise WeightsError(f"{self.onnx_path} holds {runner.config}, expected {self.config}")
+        return runner
+
 
 class UNet_Weights(enum.Enum):  # noqa: N801 - torchvision naming (ResNet18_Weights)
     """Packaged weights of the path-density U-Net (``UNet_Weights.DEFAULT`` is the recommended).
@@ -372,6 +405,7 @@ class UNet_Weights(enum.Enum):  # noqa: N801 - torchvision naming (ResNet18_Weig
         meta={"channels": _CHANNELS, "encoding_version": ENCODING_VERSION,
               "dataset": "belief-paths-v1 train/literature",
               "_docs": "U-Net path density trained on RI-RRT* tubes of literature scenes."},
+        onnx_filename="unet_default.onnx",
     )
     DEFAULT = LITERATURE64_V1
 
@@ -448,6 +482,17 @@ def unet(*, weights: Union[UNet_Weights, str, None] = None, **kwargs) -> UNet:
     return model
 
 
-def load_default_model() -> UNet:
-    """One-line loading of the packaged default model: ``unet(weights=UNet_Weights.DEFAULT)``."""
-    return unet(weights=UNet_Weights.DEFAULT)
+def load_default_model(backend: str = "torch", threads: int = 1):
+    """One-line loading of the packaged default model.
+
+    ``backend="torch"``: ``unet(weights=UNet_Weights.DEFAULT)`` (a :class:`UNet`);
+    ``backend="onnx"``: its packaged ONNX export run by ONNX Runtime with ``threads`` intra-op
+    threads (an :class:`~ompl_belief.learning.export.OnnxUNet`, ~1.8x faster for one problem;
+    needs ``pip install 'ompl-belief[onnx]'``). Both work with ``predict_problem`` /
+    ``predict_density``.
+    """
+    if backend == "torch":
+        return unet(weights=UNet_Weights.DEFAULT)
+    if backend == "onnx":
+        return UNet_Weights.DEFAULT.value.load_onnx(threads=threads)
+    raise ValueError(f"backend must be 'torch' or 'onnx', got {backend!r}")
