@@ -6,13 +6,16 @@ Measures, on an untrained default-config model (latency does not depend on the w
   (``inference_mode``, sigmoid included) and of both together (``predict_problem``);
 * a batch of 32 problems: encoding and forward separately, and per problem;
 
-each for 1 and 2 intra-op threads (``torch.set_num_threads``). The target is <= 10 ms for one
+each for 1 and 2 intra-op threads (``torch.set_num_threads``), for eager PyTorch and, when
+``onnxruntime`` is installed (extra ``[onnx]``), for the same weights exported to ONNX and run
+by ONNX Runtime (the ratio eager / ONNX Runtime is printed). The target is <= 10 ms for one
 problem (encode + forward). Timings on a machine busy with other work are pessimistic: say so
 when reporting them.
 
 Usage::
 
-    python benchmarks/bench_inference.py [--repeats 50] [--grid 64] [--threads 1 2] [--json]
+    python benchmarks/bench_inference.py [--repeats 50] [--grid 64] [--threads 1 2] [--no-onnx]
+                                         [--json]
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--depth", type=int, default=UNetConfig().depth)
     ap.add_argument("--base-channels", type=int, default=UNetConfig().base_channels)
+    ap.add_argument("--no-onnx", action="store_true", help="skip the ONNX Runtime rows")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -70,6 +74,14 @@ def main() -> None:
         res["single"][str(t)] = {"forward_ms": fwd, "encode_plus_forward_ms": both}
         res["batch"][str(t)] = {"forward_ms": bfwd, "forward_per_problem_ms": bfwd / len(problems),
                                 "encode_plus_forward_ms": bfwd + res["batch_encode_ms"]}
+    runners = _onnx_runners(model, grid, args.threads) if not args.no_onnx else {}
+    for t, runner in runners.items():
+        fwd = _median_ms(lambda: predict_images(runner, x1), args.repeats)
+        both = _median_ms(lambda: predict_images(runner, encode_problem(one, grid)[None]),
+                          args.repeats)
+        bfwd = _median_ms(lambda: predict_images(runner, xb), max(5, args.repeats // 5))
+        res["single"][str(t)].update(onnx_forward_ms=fwd, onnx_encode_plus_forward_ms=both)
+        res["batch"][str(t)].update(onnx_forward_ms=bfwd)
     if args.json:
         print(json.dumps(res, indent=1))
         return
@@ -82,6 +94,29 @@ def main() -> None:
         print(f"threads={t}: one problem forward {s['forward_ms']:6.2f} ms, encode+forward "
               f"{s['encode_plus_forward_ms']:6.2f} ms; batch {len(problems)} forward "
               f"{b['forward_ms']:7.2f} ms ({b['forward_per_problem_ms']:.2f} ms/problem)")
+        if "onnx_forward_ms" in s:
+            print(f"  ONNX Runtime:  one problem forward {s['onnx_forward_ms']:6.2f} ms "
+                  f"(eager/ORT {s['forward_ms'] / s['onnx_forward_ms']:.2f}x), encode+forward "
+                  f"{s['onnx_encode_plus_forward_ms']:6.2f} ms; batch forward "
+                  f"{b['onnx_forward_ms']:7.2f} ms (eager/ORT "
+                  f"{b['forward_ms'] / b['onnx_forward_ms']:.2f}x)")
+
+
+def _onnx_runners(model, grid, threads):
+    """ONNX Runtime sessions of ``model`` per thread count (empty without onnxruntime)."""
+    try:
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        print("onnxruntime not installed (pip install 'ompl-belief[onnx]'): eager PyTorch only")
+        return {}
+    import tempfile
+
+    from ompl_belief.learning.export import OnnxUNet, export_onnx
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "unet.onnx")
+        export_onnx(model, path, grid=grid)
+        return {t: OnnxUNet(path, threads=t) for t in threads}
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ U-Net path-density model (training, metrics, weights files, inference).
 See :mod:`ompl_belief.learning.encoding` for the grid and axis convention
 (``image[i, j]`` is the workspace point ``(x = i / (N1 - 1), y = j / (N2 - 1))``). The
 torch-based parts (:mod:`.model`, :mod:`.train`, :mod:`.metrics`, :mod:`.weights`,
-:mod:`.inference`) are imported lazily on first attribute access, so the encoding stays
+:mod:`.inference`, :mod:`.export`) are imported lazily on first attribute access, so the encoding stays
 importable without loading PyTorch.
 """
 
@@ -41,6 +41,9 @@ _LAZY = {
     "save_weights": "weights",
     "load_weights": "weights",
     "state_sha256": "weights",
+    "export_onnx": "export",
+    "OnnxUNet": "export",
+    "load_onnx": "export",
     "predict_density": "inference",
     "predict_problem": "inference",
     "predict_images": "inference",

@@ -1,4 +1,4 @@
-"""``ompl-belief train`` and ``ompl-belief evaluate`` (argparse); torch is imported only when run."""
+"""``ompl-belief train | evaluate | figures | export`` (argparse); torch is imported only when run."""
 
 from __future__ import annotations
 
@@ -118,6 +118,13 @@ def add_learning_commands(subparsers) -> None:
 
     add_figure_commands(subparsers)
 
+    x = subparsers.add_parser(
+        "export", help="write weights as an ONNX file for ONNX Runtime (extra [onnx])")
+    x.add_argument("weights", metavar="WEIGHTS",
+                   help="weights file (RUN/best.pt) or DEFAULT for the packaged model")
+    x.add_argument("--out", required=True, metavar="FILE.onnx", help="output ONNX file")
+    x.set_defaults(func=_cmd_export)
+
 
 def _load_model(weights: str):
     """A weights file, or a packaged entry name (``DEFAULT``) as in ``evaluate``."""
@@ -161,6 +168,21 @@ def _cmd_figures(args) -> int:
         return 2
     print(pred)
     print(circle)
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from .export import export_onnx
+    from .weights import WeightsError
+
+    try:
+        model = _load_model(args.weights)
+        meta = export_onnx(model, args.out)
+    except (WeightsError, FileNotFoundError, ImportError, RuntimeError) as err:
+        print(f"ompl-belief export: error: {err}", file=sys.stderr)
+        return 2
+    print(f"{args.out}: ONNX ({meta['format']}), grid {meta['grid'][0]}x{meta['grid'][1]}, "
+          f"weights sha256 {meta['state_sha256'][:12]}..., checked against PyTorch")
     return 0
 
 

@@ -80,7 +80,9 @@ def predict_images(model, images, *, batch_size: int = 64, threads: Optional[int
 
     Parameters
     ----------
-    model : UNet
+    model : UNet or OnnxUNet
+        A PyTorch model or an ONNX Runtime one (:mod:`~ompl_belief.learning.export`; its
+        session's thread count applies and ``threads`` is ignored).
     images : array-like of shape (B, 3, N1, N2)
         Encoded O/T/I images (float32).
     batch_size : int
@@ -103,9 +105,15 @@ def predict_images(model, images, *, batch_size: int = 64, threads: Optional[int
     if threads is None and x.shape[0] == 1:
         threads = 1
     out = np.empty((x.shape[0],) + tuple(x.shape[2:]), np.float32)
+    step = max(1, int(batch_size))
+    if not isinstance(model, torch.nn.Module):  # OnnxUNet: threads fixed by its session
+        for s in range(0, x.shape[0], step):
+            y = model.logits(x[s:s + step].numpy())[:, 0]
+            out[s:s + y.shape[0]] = y if logits else 0.5 + 0.5 * np.tanh(0.5 * y)  # sigmoid
+        return out
     with num_threads(threads), _eval_mode(model), torch.inference_mode():
-        for s in range(0, x.shape[0], max(1, int(batch_size))):
-            y = model(x[s:s + batch_size])
+        for s in range(0, x.shape[0], step):
+            y = model(x[s:s + step])
             if not logits:
                 y = torch.sigmoid(y)
             out[s:s + y.shape[0]] = y[:, 0].numpy()
@@ -118,7 +126,7 @@ def predict_density(model, problems: Sequence, grid: Optional[Sequence[int]] = N
 
     Parameters
     ----------
-    model : UNet
+    model : UNet or OnnxUNet
         E.g. from :func:`~ompl_belief.learning.weights.load_weights`.
     problems : sequence of Problem
         Anything :func:`~ompl_belief.learning.encoding.encode_problem` accepts.

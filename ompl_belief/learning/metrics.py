@@ -16,6 +16,7 @@ j / (N2 - 1))`` (axis 0 = x). A point of the workspace maps to its **nearest pix
 
 from __future__ import annotations
 
+import os
 from typing import Optional, Sequence
 
 import numpy as np
@@ -239,7 +240,7 @@ def evaluate(weights, data_root: str, split: str = "test", family: Optional[str]
 
     Parameters
     ----------
-    weights : str, UNet_Weights or UNet
+    weights : str, UNet_Weights, UNet or OnnxUNet
         A weights file, a packaged weights entry/name (``"DEFAULT"``) or a model (which is used
         at ``model.grid`` if set, else 64x64).
     data_root : str
@@ -266,18 +267,17 @@ def evaluate(weights, data_root: str, split: str = "test", family: Optional[str]
 
     from ..dataset.loader import load_records, render_record
     from .inference import predict_images
-    from .model import UNet
     from .weights import UNet_Weights, load_weights, unet
 
     source = None
-    if isinstance(weights, UNet):
-        model = weights
-    elif isinstance(weights, UNet_Weights) or (isinstance(weights, str) and not weights.endswith(".pt")
-                                               and "/" not in weights):
+    if isinstance(weights, UNet_Weights) or (isinstance(weights, str) and not weights.endswith(".pt")
+                                             and "/" not in weights):
         model = unet(weights=weights)
-    else:
-        source = str(weights)
+    elif isinstance(weights, (str, os.PathLike)):
+        source = os.fspath(weights)
         model, _ = load_weights(source)
+    else:  # a UNet or an OnnxUNet
+        model = weights
     grid = tuple(getattr(model, "grid", None) or (64, 64))
     meta = getattr(model, "meta", None) or {}
     min_radius = float(meta.get("recipe", {}).get("label_min_radius", 0.0))
