@@ -203,6 +203,29 @@ def test_extending_n_scenes_keeps_full_shards(base_ds, tmp_path):
     assert sorted(ranges) == [(0, 3), (3, 6), (6, 9)]
 
 
+def test_extending_with_changed_labeller_code_is_refused(base_ds, tmp_path, monkeypatch):
+    """Same parameters, different behaviour (a code change): resuming must not mix labellers."""
+    import importlib
+
+    root, _ = base_ds
+    copy = tmp_path / "copy"
+    shutil.copytree(root, copy)
+    module, _, attr = LABELLER.partition(":")
+    mod = importlib.import_module(module)
+    original = getattr(mod, attr)
+
+    def changed(problem, **kw):  # e.g. a planner edit that changes the random stream
+        kw["seed"] = kw["seed"] + 1
+        return original(problem, **kw)
+
+    monkeypatch.setattr(mod, attr, changed)
+    with pytest.raises(DatasetError, match=r"labels scene train/literature/3 differently.*"
+                                           r"shard-00001\.npz.*another --out"):
+        _gen(copy, N + 2)
+    monkeypatch.setattr(mod, attr, original)
+    assert _gen(copy, N + 2)["shards_written"] == 1  # unchanged code extends it
+
+
 def test_other_parameters_are_refused(base_ds, tmp_path):
     root, _ = base_ds
     copy = tmp_path / "copy"

@@ -7,12 +7,19 @@ See :mod:`ompl_belief.dataset.format` for the on-disk specification,
 needs PyTorch).
 """
 
+import os as _os
+
 from .format import FORMAT, CorruptShardError, DatasetError
 from .generate import FAMILIES, generate, scene_seeds
 from .report import show, stats
 from .loader import Example, list_splits, load_examples, load_records, render_record
 
+#: The dataset shipped inside the package (``belief-paths-v1``, see its ``DATACARD.md``).
+PACKAGED_DATASET_DIR = _os.path.join(_os.path.dirname(_os.path.dirname(_os.path.abspath(__file__))),
+                                     "data", "belief-paths-v1")
+
 __all__ = [
+    "PACKAGED_DATASET_DIR",
     "FORMAT",
     "FAMILIES",
     "DatasetError",

@@ -18,7 +18,10 @@ file, fsync, ``os.replace``) once all its scenes are labelled, then the manifest
 (also atomically) with the shard's SHA-256. A rerun with the same arguments verifies and skips
 the finished shards (a shard written just before a kill but missing from the manifest is
 validated and adopted), so killing the process never loses a finished shard and never
-duplicates work beyond the unfinished shards.
+duplicates work beyond the unfinished shards. Before extending a subset, the first stored
+scene of its last finished shard is labelled again and must come out identical: the
+parameter digest cannot see a code change, and this keeps one subset from mixing the labels of
+two planner versions (a few seconds per resumed run).
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ from .format import (
     pack_examples,
     read_manifest,
     read_shard,
+    unpack_shard,
     scene_record,
     sha256_file,
     write_manifest,
@@ -543,8 +547,9 @@ def generate(
     ------
     DatasetError
         The subset exists with other parameters, a finished shard fails its hash check
-        (:class:`~ompl_belief.dataset.format.CorruptShardError`), or another generate run holds
-        the lock.
+        (:class:`~ompl_belief.dataset.format.CorruptShardError`), another generate run holds
+        the lock, or (when extending a subset) the current code re-labels a stored scene
+        differently (see :func:`_check_replay`).
     """
     _check_args(n_scenes, seed, workers, family, split, node_budget, time_limit, executor,
                 shard_size, planner)
@@ -627,6 +632,8 @@ def generate(
         _update_counts(manifest)
         write_manifest(root, manifest)
 
+        if kept and todo:
+            _check_replay(root, kept[max(kept)], family, split, seed, params, labeller)
         done_scenes = sum(ranges[s][1] - ranges[s][0] for s in kept)
         fails_so_far = sum(sh["failures"] for sh in kept.values())
         tasks = (
@@ -696,6 +703,39 @@ def generate(
               f"({time_limit} s) before the node budget; they are not reproducible. Raise "
               "--time-limit.", file=sys.stderr)
     return summary
+
+
+def _check_replay(root: str, shard: dict, family: str, split: str, seed: int, params: dict,
+                  labeller: str) -> None:
+    """Before extending a subset, re-label the first stored example of its last finished shard
+    and require the identical path and cost.
+
+    The parameter digest cannot see code: a planner, validity or scene-generator change between
+    two runs would otherwise mix labels of two behaviours in one subset. Costs one labelling
+    (a few seconds) per resumed run. Raises :class:`DatasetError` on any difference.
+    """
+    path = os.path.join(root, shard["file"])
+    records = unpack_shard(read_shard(path, shard["sha256"]))
+    if not records:
+        return
+    stored = records[0]
+    k = int(stored["index"])
+    task = {"index": k, "family": family, "split": split, **scene_seeds(seed, family, split, k),
+            "params": params, "labeller": labeller}
+    rec = label_scene(task)
+    fresh = pack_examples({}, [] if "failed" in rec else [rec], [])
+    same = ("failed" not in rec and np.array_equal(fresh["means"], stored["means"])
+            and np.array_equal(fresh["covs"], stored["covs"])
+            and float(fresh["cost"][0]) == float(stored["cost"]))
+    if not same:
+        got = rec.get("failed") or f"cost {float(fresh['cost'][0])!r}"
+        raise DatasetError(
+            f"the code labels scene {split}/{family}/{k} differently from the stored label in "
+            f"{path} (stored cost {float(stored['cost'])!r}, now {got}): the planner, validity "
+            "or scene code changed since this subset was started, and extending it would mix "
+            "two labellers. Finish it with the version that started it (see the manifest's "
+            "'generator'), or write the new labels to another --out"
+        )
 
 
 def _add_wall_time(entry: dict, mark: float) -> float:
