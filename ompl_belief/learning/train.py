@@ -185,13 +185,15 @@ def _val_loss(model, X, Y, batch_size=128) -> float:
 
 
 def _plot(history, path, best_epoch):
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    """Loss-curve PNG (a ``Figure`` on the Agg canvas, as in :mod:`ompl_belief.plotting`:
+    no pyplot state, safe in any backend or thread)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     e = [h["epoch"] for h in history]
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     ax.plot(e, [h["train_loss"] for h in history], label="train")
     ax.plot(e, [h["val_loss"] for h in history], label="validation")
     if best_epoch:
@@ -204,7 +206,6 @@ def _plot(history, path, best_epoch):
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
 
 
