@@ -226,6 +226,28 @@ def test_extending_with_changed_labeller_code_is_refused(base_ds, tmp_path, monk
     assert _gen(copy, N + 2)["shards_written"] == 1  # unchanged code extends it
 
 
+def test_alpha_bits_option_makes_a_multi_alpha_subset():
+    import argparse
+
+    from ompl_belief.belief import alpha_from_bits
+    from ompl_belief.dataset.cli import add_dataset_commands
+    from ompl_belief.dataset.generate import scene_alpha
+
+    parser = argparse.ArgumentParser()
+    add_dataset_commands(parser.add_subparsers(dest="command"))
+    base = ["dataset", "generate", "--scenes", "2", "--out", "x", "--seed", "1"]
+    assert parser.parse_args(base + ["--alpha-bits", "0.3"]).alpha_bits == alpha_from_bits(0.3)
+    multi = parser.parse_args(base + ["--alpha-bits", "0,0.3,1"]).alpha_bits
+    assert multi == [0.0, alpha_from_bits(0.3), alpha_from_bits(1.0)]
+    assert parser.parse_args(base).alpha_bits is None
+    with pytest.raises(SystemExit):
+        parser.parse_args(base + ["--alpha-bits", "0,-1"])
+    assert [scene_alpha(multi, s) for s in (3, 4, 5)] == [multi[0], multi[1], multi[2]]
+    assert scene_alpha(None, 7) is None and scene_alpha(0.5, 7) == 0.5
+    with pytest.raises(ValueError, match="alpha must be finite and >= 0"):
+        generate("/tmp/unused-ds", 2, 0, alpha=[0.1, float("nan")])
+
+
 def test_other_parameters_are_refused(base_ds, tmp_path):
     root, _ = base_ds
     copy = tmp_path / "copy"

@@ -98,6 +98,26 @@ def test_encode_problem_5x5_asymmetric_hand_computed():
     assert I[2, 3] == pytest.approx(math.hypot(0.5, 0.5), rel=1e-6)
 
 
+def test_alpha_channel_is_alpha_in_bits_and_channel_sets_are_validated():
+    from ompl_belief.learning import CHANNELS, CHANNELS_ALPHA, channels_for
+
+    prob = _fake_problem((0.6, 0.0), (1.0, 0.1), (0.0, 0.25), (0.75, 0.75), (1.0, 1.0))
+    prob.alpha = 0.3 / math.log(2.0)  # 0.3 bits, per nat
+    img4 = encode_problem(prob, (5, 4), channels=CHANNELS_ALPHA)
+    assert img4.shape == (4, 5, 4) and img4.dtype == np.float32
+    np.testing.assert_array_equal(img4[:3], encode_problem(prob, (5, 4)))
+    np.testing.assert_allclose(img4[3], np.full((5, 4), 0.3, np.float32), rtol=1e-6)
+    assert channels_for("O/T/I/A") == CHANNELS_ALPHA and channels_for(3) == CHANNELS
+    assert channels_for(["O", "T", "I"]) == CHANNELS
+    with pytest.raises(ValueError, match="unknown channel set 'O/I'"):
+        encode_problem(prob, (5, 5), channels=("O", "I"))
+    with pytest.raises(ValueError, match="no encoding has 5 input channels"):
+        channels_for(5)
+    prob.alpha = -1.0
+    with pytest.raises(ValueError, match="channel A needs problem.alpha >= 0"):
+        encode_problem(prob, (5, 5), channels=CHANNELS_ALPHA)
+
+
 def test_encode_problem_transposed_scene_gives_transposed_images():
     a = _fake_problem((0.6, 0.0), (1.0, 0.1), (0.0, 0.25), (0.75, 0.0), (1.0, 0.5))
     b = _fake_problem((0.0, 0.6), (0.1, 1.0), (0.25, 0.0), (0.0, 0.75), (0.5, 1.0))

@@ -235,6 +235,28 @@ def test_load_rejects_wrong_format_and_encoding(weights_file):
         load_weights(path)
 
 
+def test_alpha_channel_weights_roundtrip_and_channel_mismatch(tmp_path):
+    m = _model(UNetConfig(depth=2, base_channels=4, in_channels=4))
+    path = str(tmp_path / "a.pt")
+    meta = save_weights(path, m, grid=(16, 16))
+    assert meta["channels"] == "O/T/I/A"
+    loaded, _ = load_weights(path)
+    p = literature_scene(3)
+    d = predict_problem(loaded, p)
+    assert d.shape == (16, 16)
+    assert not np.array_equal(d, predict_problem(loaded, p.replace(alpha=2.0)))  # A is read
+    obj = torch.load(path, weights_only=True)
+    obj["meta"]["channels"] = "O/T/I"
+    bad = str(tmp_path / "bad.pt")
+    torch.save(obj, bad)
+    with pytest.raises(WeightsError, match="records channels 'O/T/I' but its architecture takes 4"):
+        load_weights(bad)
+    obj["meta"]["channels"] = "O/T/I/X"
+    torch.save(obj, bad)
+    with pytest.raises(WeightsError, match="expects input channels 'O/T/I/X'"):
+        load_weights(bad)
+
+
 def test_load_rejects_grid_and_architecture_mismatch(weights_file):
     path, _, _ = weights_file
     with pytest.raises(WeightsError, match="trained on grid 16x16, requested grid 32x32"):

@@ -188,3 +188,64 @@ def test_cli_train_and_evaluate(tiny_ds, tmp_path, capsys):
     assert "iou" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         parser.parse_args(["train", tiny_ds, "--out", out, "--grid", "abc"])
+
+
+# ---------------------------------------------------------------------------- alpha channel
+
+
+def fake_plan_by_alpha(problem, planner="ri-rrtstar", time_limit=10.0, seed=None,
+                       max_nodes=None, progress=False):
+    """Stand-in labeller whose path depends on alpha only: an L through the corner
+    (goal_x, start_y) when alpha > 0.5 per nat, through (start_x, goal_y) otherwise."""
+    goal = 0.5 * (problem.target.lo + problem.target.hi)
+    x0 = np.asarray(problem.start_mean, float)
+    corner = np.array([goal[0], x0[1]]) if problem.alpha > 0.5 else np.array([x0[0], goal[1]])
+    means = np.array([x0, corner, goal])
+    W3 = np.array([problem.W[0, 0], problem.W[0, 1], problem.W[1, 1]])
+    covs = [np.array([problem.start_cov[0, 0], problem.start_cov[0, 1], problem.start_cov[1, 1]])]
+    for k in (1, 2):
+        covs.append(propagate(covs[-1], np.linalg.norm(means[k] - means[k - 1]), W3))
+    length = float(np.sum(np.linalg.norm(np.diff(means, axis=0), axis=1)))
+    return SimpleNamespace(solved=True, means=means, covs=np.array(covs), cost=length,
+                           length=length, info_gain=0.0, time=1e-3, num_nodes=0,
+                           first_solution_time=None)
+
+
+def test_alpha_channel_model_learns_the_information_weight(tmp_path):
+    """A multi-alpha subset (alpha per scene from the seed) trains a 4-channel (O/T/I/A) model
+    whose prediction for the same scene changes with alpha the way the labels do."""
+    from ompl_belief.dataset import load_records
+    from ompl_belief.dataset.generate import scene_alpha
+    from ompl_belief.learning import CHANNELS_ALPHA, label_tube, predict_problem
+    from ompl_belief.problem import literature_scene
+
+    root = str(tmp_path / "ds")
+    alphas = [0.0, 1.0]  # per nat
+    for split, n in (("train", 64), ("val", 6)):
+        generate(root, n, 5, split=split, labeller="test_training:fake_plan_by_alpha",
+                 executor="serial", progress=False, shard_size=64, node_budget=10,
+                 time_limit=5.0, alpha=alphas)
+    recs = load_records(root, "train")
+    assert {r["scene"]["alpha"] for r in recs} == set(alphas)
+    assert all(r["scene"]["alpha"] == scene_alpha(alphas, r["scene_seed"]) for r in recs)
+
+    cfg = UNetConfig(depth=2, base_channels=8, in_channels=4)
+    s = train(root, str(tmp_path / "run"), epochs=40, seed=3, grid=GRID, config=cfg,
+              batch_size=8, lr=1e-2, threads=1, progress=False, patience=40)
+    model, meta = load_weights(s["weights"])
+    assert meta["channels"] == "/".join(CHANNELS_ALPHA) and model.config.in_channels == 4
+
+    hits = distinct = 0
+    for k in range(8):  # unseen scenes: the prediction at alpha a is closer to a's label
+        p = literature_scene(100 + k)
+        d = {a: predict_problem(model, p.replace(alpha=a)) for a in alphas}
+        lab = {}
+        for a in alphas:
+            path = fake_plan_by_alpha(p.replace(alpha=a))
+            lab[a] = label_tube(path.means, path.covs, p.chi2, W3=[1e-3, 0.0, 1e-3], shape=GRID)
+        if np.sum(lab[alphas[0]] != lab[alphas[1]]) < 12:
+            continue  # start nearly aligned with the goal: both Ls coincide
+        distinct += 1
+        err = {(a, b): float(np.mean(np.abs(d[a] - lab[b]))) for a in alphas for b in alphas}
+        hits += all(err[(a, a)] < err[(a, b)] for a in alphas for b in alphas if a != b)
+    assert distinct >= 5 and hits >= distinct - 1, (hits, distinct)

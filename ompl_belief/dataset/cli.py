@@ -11,6 +11,23 @@ from .._argtypes import grid_shape, nonneg_int, positive_float, positive_int
 __all__ = ["add_dataset_commands"]
 
 
+def _alpha_bits(text: str):
+    """``"0.3"`` -> 0.3 bits as cost per nat; ``"0,0.3,1"`` -> a list (multi-alpha subset)."""
+    import argparse
+    import math
+
+    try:
+        bits = [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers in bits like 0.3 or 0,0.3,1, got {text!r}")
+    if not bits or not all(math.isfinite(b) and b >= 0 for b in bits):
+        raise argparse.ArgumentTypeError(f"alpha must be finite and >= 0 bits, got {text!r}")
+    from ..belief import alpha_from_bits
+
+    per_nat = [alpha_from_bits(b) for b in bits]
+    return per_nat if "," in text else per_nat[0]
+
+
 def _cmd_generate(args) -> int:
     from .format import DatasetError
     from .generate import generate
@@ -20,7 +37,7 @@ def _cmd_generate(args) -> int:
             args.out, args.scenes, args.seed, workers=args.workers, family=args.family,
             split=args.split, node_budget=args.node_budget, time_limit=args.time_limit,
             executor=args.executor, address=args.address, progress=not args.quiet,
-            shard_size=args.shard_size,
+            shard_size=args.shard_size, alpha=args.alpha_bits,
         )
     except (DatasetError, ImportError) as err:
         print(f"ompl-belief dataset generate: error: {err}", file=sys.stderr)
@@ -91,6 +108,9 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
                    help=f"RI-RRT* nodes per scene (default {DEFAULT_NODE_BUDGET})")
     g.add_argument("--time-limit", type=positive_float, default=DEFAULT_TIME_LIMIT,
                    help=f"safety cap in seconds per scene (default {DEFAULT_TIME_LIMIT:g})")
+    g.add_argument("--alpha-bits", type=_alpha_bits, default=None, metavar="A[,B,...]",
+                   help="information weight in bits (default 0.3); a comma list makes a "
+                        "multi-alpha subset (scene k uses one of them, chosen by its seed)")
     g.add_argument("--executor", choices=EXECUTORS, default="process")
     g.add_argument("--address", default=None, help="Ray cluster address (--executor ray)")
     g.add_argument("--shard-size", type=positive_int, default=DEFAULT_SHARD_SIZE,

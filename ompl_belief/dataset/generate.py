@@ -106,6 +106,15 @@ def scene_seeds(seed: int, family: str, split: str, k: int) -> Dict[str, int]:
     }
 
 
+def scene_alpha(alpha, scene_seed: int) -> Optional[float]:
+    """The information weight (per nat) of one scene: ``alpha`` itself, or, for a list of
+    weights (a multi-alpha subset), ``alpha[scene_seed % len(alpha)]``; ``None``: the scene
+    generator's default."""
+    if isinstance(alpha, (list, tuple)):
+        return float(alpha[int(scene_seed) % len(alpha)])
+    return alpha
+
+
 def make_scene(family: str, scene_seed: int, circle_seed: int, alpha: Optional[float] = None,
                n_triangles: int = 5, circle_radius: float = 0.1, name: Optional[str] = None):
     """Build the :class:`~ompl_belief.problem.Problem` of one scene.
@@ -167,7 +176,8 @@ def label_scene(task: dict) -> dict:
     name = f"{task['split']}/{task['family']}/{k}"
     try:
         problem = make_scene(task["family"], task["scene_seed"], task["circle_seed"],
-                             alpha=p["alpha"], n_triangles=p["n_triangles"],
+                             alpha=scene_alpha(p["alpha"], task["scene_seed"]),
+                             n_triangles=p["n_triangles"],
                              circle_radius=p["circle_radius"], name=name)
     except Exception as exc:  # noqa: BLE001 - recorded as a failure, not stored
         return {"index": k, "failed": f"scene error: {type(exc).__name__}: {exc}"}
@@ -471,6 +481,20 @@ def _check_args(n_scenes, seed, workers, family, split, node_budget, time_limit,
         raise ValueError(f"planner must be a planner name, got {planner!r}")
 
 
+def _check_alpha(alpha):
+    """``None``, a float, or a non-empty list of floats (all finite and >= 0, per nat)."""
+    if alpha is None:
+        return None
+    values = list(alpha) if isinstance(alpha, (list, tuple, np.ndarray)) else [alpha]
+    try:
+        values = [float(a) for a in values]
+    except (TypeError, ValueError):
+        raise ValueError(f"alpha must be a number or a list of numbers (per nat), got {alpha!r}") from None
+    if not values or not all(math.isfinite(a) and a >= 0.0 for a in values):
+        raise ValueError(f"alpha must be finite and >= 0 (per nat), got {alpha!r}")
+    return values if isinstance(alpha, (list, tuple, np.ndarray)) else values[0]
+
+
 # ---------------------------------------------------------------------------- generate
 
 
@@ -526,8 +550,11 @@ def generate(
         Scenes per shard (fixed for a subset).
     planner : str
         Planner name passed to the labeller.
-    alpha : float, optional
-        Information weight, cost per nat (default: the scene generator's 0.3 bits).
+    alpha : float or sequence of float, optional
+        Information weight, cost per nat (default: the scene generator's 0.3 bits). A sequence
+        makes a multi-alpha subset: scene ``k`` uses ``alpha[scene_seed % len(alpha)]`` (see
+        :func:`scene_alpha`; stored per example), the data of a model with the alpha input
+        channel (``ompl-belief train --alpha-channel``).
     n_triangles : int
         Triangles per scene.
     circle_radius : float
@@ -554,6 +581,7 @@ def generate(
     _check_args(n_scenes, seed, workers, family, split, node_budget, time_limit, executor,
                 shard_size, planner)
     n_scenes, seed, workers, shard_size = int(n_scenes), int(seed), int(workers), int(shard_size)
+    alpha = _check_alpha(alpha)
     node_budget = None if node_budget is None else int(node_budget)
     if executor == "ray":
         _import_ray()
@@ -570,7 +598,7 @@ def generate(
         params = {
             "split": split, "family": family, "seed": seed, "shard_size": shard_size,
             "planner": planner, "node_budget": node_budget, "time_limit": float(time_limit),
-            "alpha": None if alpha is None else float(alpha), "n_triangles": int(n_triangles),
+            "alpha": alpha, "n_triangles": int(n_triangles),
             "circle_radius": float(circle_radius), "labeller": labeller,
             "seed_derivation": "SeedSequence(seed, spawn_key=(sha256(family/split)[:4], k))",
         }

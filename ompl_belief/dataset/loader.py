@@ -20,7 +20,7 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..belief import chi2_quantile
-from ..learning.encoding import GRID_DEFAULT, encode_problem, label_tube
+from ..learning.encoding import CHANNELS, GRID_DEFAULT, encode_problem, label_tube
 from .format import DatasetError, problem_from_record, read_manifest, read_shard, unpack_shard
 
 __all__ = ["Example", "load_records", "load_examples", "render_record", "list_splits"]
@@ -149,19 +149,22 @@ def _light_problem(scene: dict):
         world=World(obstacles, lo=scene["world_lo"], hi=scene["world_hi"]),
         start_mean=scene["start_mean"],
         target=SimpleNamespace(lo=scene["target_lo"], hi=scene["target_hi"]),
+        alpha=scene["alpha"],
     )
 
 
 def render_record(rec: dict, shape: Sequence[int] = GRID_DEFAULT,
-                  label_min_radius: float = 0.0) -> Tuple[np.ndarray, np.ndarray]:
-    """Render one record: input ``(3, N1, N2)`` float32 (O, T, I) and label ``(N1, N2)`` float32.
+                  label_min_radius: float = 0.0, channels=CHANNELS) -> Tuple[np.ndarray, np.ndarray]:
+    """Render one record: input ``(C, N1, N2)`` float32 (O, T, I [, A]) and label ``(N1, N2)``
+    float32.
 
     The grid spans the scene's workspace box; axis 0 is x (see
-    :mod:`ompl_belief.learning.encoding`).
+    :mod:`ompl_belief.learning.encoding`); ``channels`` as in
+    :func:`~ompl_belief.learning.encoding.encode_problem`.
     """
     scene = rec["scene"]
     problem = _light_problem(scene)
-    x = encode_problem(problem, shape)
+    x = encode_problem(problem, shape, channels=channels)
     chi2 = chi2_quantile(scene["confidence"])
     y = label_tube(rec["means"], rec["covs"], chi2, scene["W"], shape, lo=scene["world_lo"],
                    hi=scene["world_hi"], min_radius=label_min_radius)

@@ -14,7 +14,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
         "BeliefPathDataset needs PyTorch: pip install 'ompl-belief[learning]' (or pip install torch)"
     ) from exc
 
-from ..learning.encoding import GRID_DEFAULT
+from ..learning.encoding import CHANNELS, GRID_DEFAULT, channels_for
 from .loader import load_records, render_record
 
 __all__ = ["BeliefPathDataset"]
@@ -40,21 +40,25 @@ class BeliefPathDataset(Dataset):
     label_min_radius : float, default 0
         Optional ellipse-size floor for the label (workspace units), see
         :func:`ompl_belief.learning.encoding.label_tube`.
+    channels : default ``("O", "T", "I")``
+        Input channels; ``CHANNELS_ALPHA`` adds the information weight ``A`` (bits) of each
+        example (see :mod:`ompl_belief.learning.encoding`).
 
     Items
     -----
-    ``(x, y)``: ``x`` float32 tensor ``(3, N1, N2)`` with channels O, T, I and ``y`` float32
+    ``(x, y)``: ``x`` float32 tensor ``(C, N1, N2)`` with channels O, T, I [, A] and ``y`` float32
     tensor ``(1, N1, N2)`` with the 0/1 tube label; axis 1 (of ``x``) is the x coordinate.
     """
 
     def __init__(self, root: str, split: str = "train", shape: Sequence[int] = GRID_DEFAULT,
                  family: Optional[str] = None, cache: bool = False, verify: bool = True,
-                 label_min_radius: float = 0.0):
+                 label_min_radius: float = 0.0, channels=CHANNELS):
         self.root = root
         self.split = split
         self.family = family
         self.shape = (int(shape[0]), int(shape[1]))
         self.label_min_radius = float(label_min_radius)
+        self.channels = channels_for(channels)
         self.records = load_records(root, split, family, verify)
         self._cache = {} if cache else None
 
@@ -62,8 +66,8 @@ class BeliefPathDataset(Dataset):
         return len(self.records)
 
     def render(self, i: int) -> Tuple[np.ndarray, np.ndarray]:
-        """Numpy ``(3, N1, N2)`` input and ``(N1, N2)`` label of example ``i``."""
-        return render_record(self.records[i], self.shape, self.label_min_radius)
+        """Numpy ``(C, N1, N2)`` input and ``(N1, N2)`` label of example ``i``."""
+        return render_record(self.records[i], self.shape, self.label_min_radius, self.channels)
 
     def __getitem__(self, i: int):
         if i < 0:

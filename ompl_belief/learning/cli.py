@@ -18,7 +18,8 @@ def _cmd_train(args) -> int:
 
     try:
         config = UNetConfig(depth=args.depth, base_channels=args.base_channels,
-                            convs_per_block=args.convs_per_block)
+                            convs_per_block=args.convs_per_block,
+                            in_channels=4 if args.alpha_channel else 3)
         summary = train(
             args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
             lr_drop_epoch=args.lr_drop_epoch, lr_after=args.lr_after, grid=args.grid,
@@ -88,6 +89,9 @@ def add_learning_commands(subparsers) -> None:
     t.add_argument("--depth", type=positive_int, default=3, help="U-Net depth D (default 3)")
     t.add_argument("--base-channels", type=positive_int, default=16, help="default 16")
     t.add_argument("--convs-per-block", type=positive_int, default=1, help="default 1")
+    t.add_argument("--alpha-channel", action="store_true",
+                   help="add the information weight (bits) as input channel A: one model for "
+                        "datasets labelled at several alphas (dataset generate --alpha-bits ...)")
     t.add_argument("--seed", type=nonneg_int, default=1, help="default 1")
     t.add_argument("--patience", type=positive_int, default=20,
                    help="early-stopping patience in epochs (default 20)")

@@ -25,6 +25,12 @@ Channels (:data:`CHANNELS`)
 ``I``
     Euclidean distance (workspace units) to the start mean ``x_0``.
 
+Optional channel (:data:`CHANNELS_ALPHA` = O, T, I, A)
+``A``
+    the information weight ``alpha`` in **bits** (cost per bit of information), constant over
+    the image: ``problem.alpha * ln 2`` (``problem.alpha`` is per nat). With it one model can
+    serve several information weights; the default models use O, T, I only.
+
 Label
 -----
 ``L = 1`` where the pixel lies inside the chi^2 confidence ellipse of the solution belief at some
@@ -36,14 +42,19 @@ point of the path, including the swept, growing ellipses along every edge
 
 from __future__ import annotations
 
+import math
 from typing import Sequence, Tuple
 
 import numpy as np
+
+from ..belief import alpha_to_bits
 
 __all__ = [
     "GRID_DEFAULT",
     "ENCODING_VERSION",
     "CHANNELS",
+    "CHANNELS_ALPHA",
+    "channels_for",
     "grid_points",
     "encode_problem",
     "label_tube",
@@ -58,8 +69,26 @@ GRID_DEFAULT: Tuple[int, int] = (64, 64)
 #: image rendered from the same stored example would change.
 ENCODING_VERSION = 1
 
-#: Channel order of :func:`encode_problem`.
+#: Channel order of :func:`encode_problem` (the default input of the learned method).
 CHANNELS = ("O", "T", "I")
+#: Channel order with the information-weight channel ``A`` appended.
+CHANNELS_ALPHA = ("O", "T", "I", "A")
+_KNOWN_CHANNELS = {"/".join(CHANNELS): CHANNELS, "/".join(CHANNELS_ALPHA): CHANNELS_ALPHA}
+
+
+def channels_for(channels) -> Tuple[str, ...]:
+    """Validate a channel set: :data:`CHANNELS`, :data:`CHANNELS_ALPHA`, their ``"O/T/I"``
+    spelling, or an input channel count (3 or 4). Returns the tuple."""
+    if isinstance(channels, (int, np.integer)) and not isinstance(channels, bool):
+        key = {3: CHANNELS, 4: CHANNELS_ALPHA}.get(int(channels))
+        if key is None:
+            raise ValueError(f"no encoding has {int(channels)} input channels; known: 3 (O/T/I) "
+                             "and 4 (O/T/I/A)")
+        return key
+    key = channels if isinstance(channels, str) else "/".join(str(c) for c in channels)
+    if key not in _KNOWN_CHANNELS:
+        raise ValueError(f"unknown channel set {key!r}; known: {sorted(_KNOWN_CHANNELS)}")
+    return _KNOWN_CHANNELS[key]
 
 _UNIT_LO = (0.0, 0.0)
 _UNIT_HI = (1.0, 1.0)
@@ -141,8 +170,9 @@ def box_distance(points: np.ndarray, lo, hi) -> np.ndarray:
     return np.hypot(gap[..., 0], gap[..., 1])
 
 
-def encode_problem(problem, shape: Sequence[int] = GRID_DEFAULT, lo=None, hi=None) -> np.ndarray:
-    """Render the O/T/I input image of a problem.
+def encode_problem(problem, shape: Sequence[int] = GRID_DEFAULT, lo=None, hi=None,
+                   channels=CHANNELS) -> np.ndarray:
+    """Render the O/T/I (or O/T/I/A) input image of a problem.
 
     Parameters
     ----------
@@ -155,27 +185,37 @@ def encode_problem(problem, shape: Sequence[int] = GRID_DEFAULT, lo=None, hi=Non
     lo, hi : array-like of shape (2,), optional
         Box the grid spans; defaults to the world's ``lo``/``hi`` (the unit square for the
         literature scenes).
+    channels : default :data:`CHANNELS`
+        :data:`CHANNELS_ALPHA` appends ``A`` (``problem.alpha`` in bits; needs
+        ``problem.alpha``), see :func:`channels_for` for the accepted spellings.
 
     Returns
     -------
-    image : ndarray of shape (3, N1, N2), float32
+    image : ndarray of shape (C, N1, N2), float32
         Channels ``O`` (0/1 obstacle indicator), ``T`` (distance to the target box, workspace
-        units, 0 inside) and ``I`` (distance to the start mean, workspace units);
-        ``image[:, i, j]`` belongs to the grid point ``(x_i, y_j)``.
+        units, 0 inside), ``I`` (distance to the start mean, workspace units) and, with
+        :data:`CHANNELS_ALPHA`, ``A``; ``image[:, i, j]`` belongs to the grid point
+        ``(x_i, y_j)``.
     """
+    channels = channels_for(channels)
     n1, n2 = _check_shape(shape)
     if lo is None or hi is None:
         wlo, whi = _world_box(problem.world)
         lo = wlo if lo is None else lo
         hi = whi if hi is None else hi
     pts = grid_points((n1, n2), lo, hi).reshape(-1, 2)
-    out = np.empty((3, n1, n2), dtype=np.float32)
+    out = np.empty((len(channels), n1, n2), dtype=np.float32)
     occ = np.asarray(problem.world.contains_points(pts), dtype=bool).reshape(n1, n2)
     out[0] = occ
     target = problem.target
     out[1] = box_distance(pts, target.lo, target.hi).reshape(n1, n2)
     x0 = np.asarray(problem.start_mean, dtype=float).reshape(2)
     out[2] = np.hypot(pts[:, 0] - x0[0], pts[:, 1] - x0[1]).reshape(n1, n2)
+    if len(channels) == 4:
+        alpha = float(getattr(problem, "alpha", float("nan")))
+        if not (math.isfinite(alpha) and alpha >= 0.0):
+            raise ValueError(f"channel A needs problem.alpha >= 0 (per nat), got {alpha!r}")
+        out[3] = alpha_to_bits(alpha)
     return out
 
 

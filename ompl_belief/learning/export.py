@@ -33,9 +33,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .._io import atomic_write_bytes
-from .encoding import CHANNELS, ENCODING_VERSION, GRID_DEFAULT
+from .encoding import ENCODING_VERSION, GRID_DEFAULT
 from .model import UNetConfig, check_grid
-from .weights import WeightsError
+from .weights import WeightsError, check_channels
 
 __all__ = ["ONNX_FORMAT", "export_onnx", "OnnxUNet", "load_onnx"]
 
@@ -152,6 +152,8 @@ class OnnxUNet:
     ----------
     grid : (N1, N2)
     config : UNetConfig
+    channels : tuple of str
+        Input channels (``("O", "T", "I")`` or with ``"A"``).
     meta : dict
         The file's metadata (see the module docstring).
     """
@@ -192,10 +194,8 @@ class OnnxUNet:
                 f"ONNX model {name} was trained on encoding version "
                 f"{meta.get('encoding_version')}, this version encodes with {ENCODING_VERSION}; "
                 "retrain and re-export, or install the matching version")
-        if meta.get("channels") != "/".join(CHANNELS):
-            raise WeightsError(f"ONNX model {name} expects channels {meta.get('channels')!r}, "
-                               f"this encoding produces {'/'.join(CHANNELS)!r}")
         self.config = UNetConfig.from_dict(dict(meta["config"]))
+        self.channels = check_channels(meta.get("channels"), self.config, f"ONNX model {name}")
         self.grid = check_grid(meta["grid"], self.config.depth)
         if grid is not None and tuple(int(v) for v in grid) != self.grid:
             raise WeightsError(f"ONNX model {name} was exported for grid "

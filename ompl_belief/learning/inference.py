@@ -26,9 +26,10 @@ from typing import Iterable, Optional, Sequence
 import numpy as np
 import torch
 
-from .encoding import GRID_DEFAULT, encode_problem
+from .encoding import CHANNELS, GRID_DEFAULT, channels_for, encode_problem
 
-__all__ = ["num_threads", "encode_batch", "predict_images", "predict_density", "predict_problem"]
+__all__ = ["num_threads", "model_channels", "encode_batch", "predict_images", "predict_density",
+           "predict_problem"]
 
 
 @contextlib.contextmanager
@@ -55,11 +56,20 @@ def _grid(model, grid):
     return tuple(g) if g is not None else tuple(GRID_DEFAULT)
 
 
-def encode_batch(problems: Iterable, grid: Sequence[int] = GRID_DEFAULT) -> np.ndarray:
-    """Stack :func:`~ompl_belief.learning.encoding.encode_problem` images: ``(B, 3, N1, N2)`` float32."""
-    images = [encode_problem(p, grid) for p in problems]
+def model_channels(model) -> tuple:
+    """Input channels of a model: ``("O", "T", "I")`` or, for 4-channel models, with ``"A"``."""
+    chans = getattr(model, "channels", None)
+    return tuple(chans) if chans is not None else channels_for(model.config.in_channels)
+
+
+def encode_batch(problems: Iterable, grid: Sequence[int] = GRID_DEFAULT,
+                 channels=CHANNELS) -> np.ndarray:
+    """Stack :func:`~ompl_belief.learning.encoding.encode_problem` images: ``(B, C, N1, N2)``
+    float32."""
+    channels = channels_for(channels)
+    images = [encode_problem(p, grid, channels=channels) for p in problems]
     if not images:
-        return np.zeros((0, 3) + tuple(int(g) for g in grid), np.float32)
+        return np.zeros((0, len(channels)) + tuple(int(g) for g in grid), np.float32)
     return np.stack(images).astype(np.float32, copy=False)
 
 
@@ -83,8 +93,8 @@ def predict_images(model, images, *, batch_size: int = 64, threads: Optional[int
     model : UNet or OnnxUNet
         A PyTorch model or an ONNX Runtime one (:mod:`~ompl_belief.learning.export`; its
         session's thread count applies and ``threads`` is ignored).
-    images : array-like of shape (B, 3, N1, N2)
-        Encoded O/T/I images (float32).
+    images : array-like of shape (B, C, N1, N2)
+        Encoded O/T/I (or O/T/I/A) images (float32).
     batch_size : int
         Forward-pass chunk size (memory bound only; results do not depend on it beyond float32
         rounding).
@@ -101,7 +111,7 @@ def predict_images(model, images, *, batch_size: int = 64, threads: Optional[int
     """
     x = torch.as_tensor(np.asarray(images, dtype=np.float32))
     if x.dim() != 4:
-        raise ValueError(f"images must have shape (B, 3, N1, N2), got {tuple(x.shape)}")
+        raise ValueError(f"images must have shape (B, C, N1, N2), got {tuple(x.shape)}")
     if threads is None and x.shape[0] == 1:
         threads = 1
     out = np.empty((x.shape[0],) + tuple(x.shape[2:]), np.float32)
@@ -141,12 +151,13 @@ def predict_density(model, problems: Sequence, grid: Optional[Sequence[int]] = N
         ``density[b, i, j]`` in ``[0, 1]`` at the workspace point ``(x_i, y_j)`` of problem ``b``.
     """
     g = _grid(model, grid)
-    return predict_images(model, encode_batch(problems, g), batch_size=batch_size,
-                          threads=threads)
+    return predict_images(model, encode_batch(problems, g, model_channels(model)),
+                          batch_size=batch_size, threads=threads)
 
 
 def predict_problem(model, problem, grid: Optional[Sequence[int]] = None, *,
                     threads: Optional[int] = 1) -> np.ndarray:
     """Path density of one problem: ``(N1, N2)`` float32 in ``[0, 1]`` (1 thread by default)."""
     g = _grid(model, grid)
-    return predict_images(model, encode_problem(problem, g)[None], threads=threads)[0]
+    x = encode_problem(problem, g, channels=model_channels(model))
+    return predict_images(model, x[None], threads=threads)[0]

@@ -266,7 +266,7 @@ def evaluate(weights, data_root: str, split: str = "test", family: Optional[str]
     import torch
 
     from ..dataset.loader import load_records, render_record
-    from .inference import predict_images
+    from .inference import model_channels, predict_images
     from .weights import UNet_Weights, load_weights, unet
 
     source = None
@@ -279,6 +279,7 @@ def evaluate(weights, data_root: str, split: str = "test", family: Optional[str]
     else:  # a UNet or an OnnxUNet
         model = weights
     grid = tuple(getattr(model, "grid", None) or (64, 64))
+    chans = model_channels(model)
     meta = getattr(model, "meta", None) or {}
     min_radius = float(meta.get("recipe", {}).get("label_min_radius", 0.0))
     records = load_records(data_root, split, family)
@@ -291,7 +292,7 @@ def evaluate(weights, data_root: str, split: str = "test", family: Optional[str]
         it = tqdm(records, desc=f"render {split}" + (f"/{family}" if family else ""), leave=False)
     xs, ys, paths, boxes = [], [], [], []
     for rec in it:
-        x, y = render_record(rec, grid, min_radius)
+        x, y = render_record(rec, grid, min_radius, chans)
         xs.append(x)
         ys.append(y)
         paths.append(rec["means"])

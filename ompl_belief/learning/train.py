@@ -58,7 +58,7 @@ import torch
 from torch import nn
 
 from .._io import atomic_write_bytes
-from .encoding import ENCODING_VERSION
+from .encoding import CHANNELS, ENCODING_VERSION, channels_for
 from .inference import num_threads
 from .model import UNet, UNetConfig, check_grid
 from .weights import atomic_torch_save, save_weights
@@ -110,13 +110,14 @@ def dataset_identity(root: str, splits: Sequence[str], family: Optional[str] = N
 
 
 def render_split(root: str, split: str, grid, family=None, limit=None, label_min_radius=0.0,
-                 workers: int = 0, progress: bool = False, desc: str = None):
+                 workers: int = 0, progress: bool = False, desc: str = None,
+                 channels=CHANNELS):
     """Render a split once into memory.
 
     Returns
     -------
-    X : float32 tensor (n, 3, N1, N2)
-        O/T/I inputs.
+    X : float32 tensor (n, C, N1, N2)
+        O/T/I (or O/T/I/A, see ``channels``) inputs.
     Y : uint8 tensor (n, 1, N1, N2)
         0/1 labels.
     records : list of dict
@@ -127,11 +128,11 @@ def render_split(root: str, split: str, grid, family=None, limit=None, label_min
     from ..dataset.torch_dataset import BeliefPathDataset
 
     ds = BeliefPathDataset(root, split, shape=grid, family=family, cache=False,
-                           label_min_radius=label_min_radius)
+                           label_min_radius=label_min_radius, channels=channels)
     n = len(ds) if limit is None else min(len(ds), int(limit))
     if n == 0:
         raise ValueError(f"split {split!r} of {root} has no examples")
-    X = torch.empty((n, 3) + tuple(grid), dtype=torch.float32)
+    X = torch.empty((n, len(ds.channels)) + tuple(grid), dtype=torch.float32)
     Y = torch.empty((n, 1) + tuple(grid), dtype=torch.uint8)
     loader = DataLoader(Subset(ds, range(n)), batch_size=64, shuffle=False,
                         num_workers=int(workers))
@@ -240,7 +241,8 @@ def train(data_root: str, out_dir: str, *, epochs: int, batch_size: int = 32, lr
     grid : (N1, N2), default (64, 64)
         Render resolution; must be divisible by ``2**config.depth``.
     config : UNetConfig
-        Architecture.
+        Architecture; ``in_channels=4`` trains on O/T/I/A (the information weight of every
+        example as an input channel, one model for several alphas), 3 on O/T/I.
     seed : int
         Seeds the initialisation and the per-epoch shuffles.
     resume : bool, default True
@@ -325,10 +327,11 @@ def train(data_root: str, out_dir: str, *, epochs: int, batch_size: int = 32, lr
 
     t_start = time.perf_counter()
     with num_threads(threads):
+        chans = channels_for(config.in_channels)
         Xt, Yt, _ = render_split(data_root, train_split, grid, family, limit_train,
-                                 label_min_radius, workers, progress, "render train")
+                                 label_min_radius, workers, progress, "render train", chans)
         Xv, Yv, val_records = render_split(data_root, val_split, grid, family, limit_val,
-                                           label_min_radius, workers, progress, "render val")
+                                           label_min_radius, workers, progress, "render val", chans)
         render_s = time.perf_counter() - t_start
 
         torch.manual_seed(int(seed))

@@ -51,7 +51,7 @@ from typing import Optional, Tuple, Union
 import torch
 
 from .._io import atomic_write_bytes
-from .encoding import CHANNELS, ENCODING_VERSION, GRID_DEFAULT
+from .encoding import CHANNELS, ENCODING_VERSION, GRID_DEFAULT, channels_for
 from .model import UNet, UNetConfig, check_grid
 
 __all__ = [
@@ -168,7 +168,7 @@ def weights_meta(model: UNet, *, grid=GRID_DEFAULT, state_dict=None,
         "config": model.config.to_dict(),
         "grid": [int(grid[0]), int(grid[1])],
         "encoding_version": int(ENCODING_VERSION),
-        "channels": _CHANNELS,
+        "channels": "/".join(channels_for(model.config.in_channels)),
         "output": "logits",
         "num_params": int(sum(p.numel() for p in model.parameters())),
         "state_sha256": state_sha256(state),
@@ -215,6 +215,21 @@ def _read(path: str) -> dict:
         if not isinstance(obj.get(key), dict):
             raise WeightsError(f"weights file {path} has no {key!r} dict; {_RETRAIN}")
     return obj
+
+
+def check_channels(channels, config: UNetConfig, source: str) -> tuple:
+    """The channel tuple of recorded ``channels`` (e.g. ``"O/T/I"``), which must be a known
+    encoding with ``config.in_channels`` channels; else :class:`WeightsError` naming ``source``."""
+    try:
+        chans = channels_for(channels)
+    except ValueError:
+        raise WeightsError(f"{source} expects input channels {channels!r}, this encoding "
+                           f"produces {'/'.join(CHANNELS)!r} or with the alpha channel "
+                           f"{'/'.join(CHANNELS)}/A") from None
+    if len(chans) != config.in_channels:
+        raise WeightsError(f"{source} records channels {channels!r} but its architecture takes "
+                           f"{config.in_channels} input channels")
+    return chans
 
 
 def _mismatch(name: str, expected, got) -> WeightsError:
@@ -266,13 +281,11 @@ def load_weights(path: str, *, grid=None, config: Optional[UNetConfig] = None
             "inputs would not mean what the model learned; retrain on a dataset rendered by "
             "this version (`ompl-belief train DATA --out RUN`) or install the matching version"
         )
-    if meta["channels"] != _CHANNELS:
-        raise WeightsError(f"weights file {path} expects input channels {meta['channels']!r}, "
-                           f"this encoding produces {_CHANNELS!r}")
     try:
         stored_cfg = UNetConfig.from_dict(dict(meta["config"]))
     except (TypeError, ValueError) as exc:
         raise WeightsError(f"weights file {path} has an invalid architecture config: {exc}") from None
+    check_channels(meta["channels"], stored_cfg, path)
     if config is not None and config != stored_cfg:
         diff = {k: (v, getattr(config, k)) for k, v in stored_cfg.to_dict().items()
                 if getattr(config, k) != v}
