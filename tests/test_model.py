@@ -310,15 +310,24 @@ def test_default_weights_entry():
     w = UNet_Weights.DEFAULT.value
     assert w.path.endswith(os.path.join("learning", "weights", "unet_default.pt"))
     assert w.meta["channels"] == "O/T/I" and w.meta["encoding_version"] == ENCODING_VERSION
-    if w.exists():  # the shipped model: schema test in the torchvision spirit
-        m = load_default_model()
-        assert m.meta["num_params"] == sum(p.numel() for p in m.parameters())
-        assert tuple(m.meta["grid"]) == w.grid
-    else:
-        with pytest.raises(FileNotFoundError, match="ompl-belief train"):
-            unet(weights="DEFAULT")
-        with pytest.raises(FileNotFoundError, match="ompl-belief train"):
-            load_default_model()
+    # (the shipped file itself is checked in tests/test_default_weights.py)
+
+
+def test_packaged_entry_errors(weights_file, tmp_path):
+    from ompl_belief.learning.weights import Weights
+
+    missing = Weights(filename=str(tmp_path / "absent.pt"), config=SMALL, grid=(16, 16))
+    with pytest.raises(FileNotFoundError, match="ompl-belief train"):
+        missing.load()
+    with pytest.raises(FileNotFoundError, match="ompl-belief export"):
+        missing.load_onnx()
+    path, m, _ = weights_file
+    ok = Weights(filename=path, config=m.config, grid=(16, 16))
+    assert ok.load()[1]["state_sha256"] == state_sha256(m.state_dict())
+    swapped = Weights(filename=path, config=m.config, grid=(16, 16),
+                      meta={"_sha256_prefix": "00000000"})
+    with pytest.raises(WeightsError, match="expects 00000000.*replaced or is corrupt"):
+        swapped.load()
 
 
 def test_builder_kwargs_must_match_weights(weights_file):

@@ -355,8 +355,10 @@ class Weights:
     grid : (N1, N2)
         Training grid.
     meta : dict
-        Static description (``channels``, ``encoding_version``, ``_docs``); the full metadata
-        (metrics, recipe, dataset) is in the file, see :meth:`load`.
+        Static description (``channels``, ``encoding_version``, ``_docs``, ``_file_size``,
+        ``_sha256_prefix`` of the file, checked by :meth:`load`, and ``_metrics``: the test
+        metrics of the README model card); the full metadata (recipe, dataset, validation
+        metrics) is in the file.
     """
 
     filename: str
@@ -388,6 +390,15 @@ class Weights:
                 f"{self.path}; until then load your own run with "
                 "ompl_belief.learning.load_weights('RUN/best.pt')"
             )
+        prefix = self.meta.get("_sha256_prefix")
+        if prefix:
+            with open(self.path, "rb") as fh:
+                digest = hashlib.sha256(fh.read()).hexdigest()
+            if not digest.startswith(prefix):
+                raise WeightsError(
+                    f"packaged weights {self.path} have SHA-256 {digest[:12]}..., the package "
+                    f"expects {prefix}...: the file was replaced or is corrupt; reinstall "
+                    "ompl-belief, or load your own file with load_weights(path)")
         return load_weights(self.path, grid=self.grid, config=self.config)
 
     def load_onnx(self, threads: int = 1):
