@@ -29,7 +29,7 @@ import torch
 import ompl_belief  # noqa: F401  (OMPL import fix first)
 from ompl_belief.learning import UNet, UNetConfig, encode_problem
 from ompl_belief.learning.inference import encode_batch, num_threads, predict_images
-from ompl_belief.problem import literature_scene
+from ompl_belief.scenes import literature_scene
 
 from _timing import median_seconds  # noqa: E402  (sibling script module)
 

@@ -15,7 +15,7 @@ import statistics
 import time
 
 from ompl_belief.planning import plan
-from ompl_belief.problem import literature_scene
+from ompl_belief.scenes import literature_scene
 from ompl_belief.verify import verify_path
 
 

@@ -17,8 +17,7 @@ import argparse
 
 import numpy as np
 
-from ompl_belief.planning import plan
-from ompl_belief.problem import literature_scene
+from ompl_belief.scenes import literature_scene
 
 
 def cost_at(history, budget):

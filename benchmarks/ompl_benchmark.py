@@ -17,7 +17,7 @@ from pathlib import Path
 from ompl_belief._ompl import og, ot, ou
 from ompl_belief.planner import RIRRTstar
 from ompl_belief.planning import make_simple_setup
-from ompl_belief.problem import literature_scene
+from ompl_belief.scenes import literature_scene
 
 
 def main() -> None:

@@ -10,8 +10,8 @@ from .goal import BeliefGoal
 from .objective import MinimumSensingObjective
 from .planner import RIRRTstar
 from .planning import PLANNERS, BeliefSetup, PlanResult, make_simple_setup, plan
-from .problem import (Problem, TargetBox, circle_variant, default_problem, literature_scene,
-                      load_problem, narrow_passage_problem, save_problem)
+from .problem import Problem, TargetBox, load_problem, save_problem
+from .scenes import circle_variant, default_problem, literature_scene, narrow_passage_problem
 from .seeding import seed_everything
 from .space import BeliefStateSampler, BeliefStateSpace, belief_to_state, state_to_belief
 from .validity import BeliefMotionValidator, BeliefValidityChecker

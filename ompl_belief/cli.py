@@ -33,7 +33,7 @@ def cmd_demo(args) -> int:
 
     from .planning import plan
     from .plotting import plot_plans
-    from .problem import default_problem
+    from .scenes import default_problem
 
     base = default_problem()
     plans = []

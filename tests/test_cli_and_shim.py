@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ompl_belief.cli import main
-from ompl_belief.problem import default_problem, save_problem
+from ompl_belief.problem import save_problem
+from ompl_belief.scenes import default_problem
 
 
 def run_python(code: str) -> subprocess.CompletedProcess:

@@ -37,7 +37,7 @@ def _real_planner_available() -> bool:
         return False
     try:
         from ompl_belief.planning import plan
-        from ompl_belief.problem import literature_scene
+        from ompl_belief.scenes import literature_scene
 
         plan(literature_scene(0), time_limit=5.0, seed=1, max_nodes=20)
     except Exception:  # noqa: BLE001 - planner modules still being written

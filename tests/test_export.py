@@ -16,7 +16,7 @@ from ompl_belief.learning.inference import predict_density, predict_images, pred
 from ompl_belief.learning.model import UNet, UNetConfig
 from ompl_belief.learning.weights import (WeightsError, load_default_model, load_weights,
                                           save_weights, state_sha256)
-from ompl_belief.problem import literature_scene
+from ompl_belief.scenes import literature_scene
 
 GRID = (16, 32)  # not square: a swapped grid would be caught
 

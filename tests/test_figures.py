@@ -16,7 +16,7 @@ from ompl_belief.learning.cli import add_learning_commands
 from ompl_belief.learning.figures import example_label, plot_circle_study, plot_predictions
 from ompl_belief.learning.model import UNet, UNetConfig
 from ompl_belief.learning.weights import save_weights
-from ompl_belief.problem import literature_scene
+from ompl_belief.scenes import literature_scene
 
 from test_training import fake_plan
 

@@ -29,13 +29,12 @@ from ompl_belief.learning.weights import (
     UNet_Weights,
     WeightsError,
     get_weight,
-    load_default_model,
     load_weights,
     save_weights,
     state_sha256,
     unet,
 )
-from ompl_belief.problem import literature_scene
+from ompl_belief.scenes import literature_scene
 
 SMALL = UNetConfig(depth=2, base_channels=4)
 

@@ -12,8 +12,8 @@ from ompl_belief import belief as B
 from ompl_belief._ompl import ob
 from ompl_belief.objective import cost_to_go_lower_bound
 from ompl_belief.planning import make_simple_setup, path_cost, plan
-from ompl_belief.problem import (Problem, TargetBox, default_problem, literature_scene,
-                                 narrow_passage_problem)
+from ompl_belief.problem import Problem, TargetBox
+from ompl_belief.scenes import default_problem, literature_scene, narrow_passage_problem
 from ompl_belief.verify import verify_path
 from ompl_belief.world import World, box
 

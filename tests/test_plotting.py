@@ -4,7 +4,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ompl_belief.plotting import plot_belief_path, plot_plans, plot_problem
-from ompl_belief.problem import default_problem, narrow_passage_problem
+from ompl_belief.scenes import default_problem, narrow_passage_problem
 
 
 def _read_png(path):

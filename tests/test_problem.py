@@ -1,4 +1,5 @@
-"""Tests for ompl_belief.problem: validation, file format, generators, narrow passage."""
+"""Tests for ompl_belief.problem and ompl_belief.scenes: validation, file format, generators,
+narrow passage."""
 
 import copy
 import json
@@ -8,17 +9,9 @@ import pytest
 import yaml
 
 from ompl_belief.belief import alpha_from_bits, chi2_quantile
-from ompl_belief.problem import (
-    FORMAT,
-    Problem,
-    TargetBox,
-    circle_variant,
-    default_problem,
-    literature_scene,
-    load_problem,
-    narrow_passage_bounds,
-    narrow_passage_problem,
-)
+from ompl_belief.problem import FORMAT, Problem, TargetBox, load_problem
+from ompl_belief.scenes import (circle_variant, default_problem, literature_scene,
+                                narrow_passage_bounds, narrow_passage_problem)
 from ompl_belief.world import Circle, World, box
 
 CHI2 = chi2_quantile(0.9)

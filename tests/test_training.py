@@ -217,7 +217,7 @@ def test_alpha_channel_model_learns_the_information_weight(tmp_path):
     from ompl_belief.dataset import load_records
     from ompl_belief.dataset.generate import scene_alpha
     from ompl_belief.learning import CHANNELS_ALPHA, label_tube, predict_problem
-    from ompl_belief.problem import literature_scene
+    from ompl_belief.scenes import literature_scene
 
     root = str(tmp_path / "ds")
     alphas = [0.0, 1.0]  # per nat

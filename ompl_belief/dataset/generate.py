@@ -119,12 +119,12 @@ def make_scene(family: str, scene_seed: int, circle_seed: int, alpha: Optional[f
                n_triangles: int = 5, circle_radius: float = 0.1, name: Optional[str] = None):
     """Build the :class:`~ompl_belief.problem.Problem` of one scene.
 
-    ``literature``: :func:`~ompl_belief.problem.literature_scene` (``n_triangles`` random
+    ``literature``: :func:`~ompl_belief.scenes.literature_scene` (``n_triangles`` random
     triangles, fixed target box, random start); ``circle``: the same plus a circle of radius
-    ``circle_radius`` placed by :func:`~ompl_belief.problem.circle_variant`. ``alpha`` (cost per
+    ``circle_radius`` placed by :func:`~ompl_belief.scenes.circle_variant`. ``alpha`` (cost per
     nat) defaults to the generator's (0.3 bits).
     """
-    from ..problem import circle_variant, literature_scene
+    from ..scenes import circle_variant, literature_scene
 
     kwargs = {"n_triangles": int(n_triangles)}
     if alpha is not None:

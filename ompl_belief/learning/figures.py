@@ -220,7 +220,7 @@ def plot_circle_study(model, problem, seed, path, radius: float = 0.1, *,
     model : UNet
     problem : Problem
     seed : int or numpy.random.Generator
-        Seed of :func:`~ompl_belief.problem.circle_variant`.
+        Seed of :func:`~ompl_belief.scenes.circle_variant`.
     path : str or Path
         Output PNG.
     radius : float
@@ -237,7 +237,7 @@ def plot_circle_study(model, problem, seed, path, radius: float = 0.1, *,
     Path
         The written file.
     """
-    from ..problem import circle_variant
+    from ..scenes import circle_variant
 
     variant = circle_variant(problem, seed, radius)
     circle = variant.world.obstacles[-1]
