@@ -25,7 +25,8 @@ import ompl_belief  # noqa: E402,F401  (OMPL import shim first)
 import oracle  # noqa: E402
 from ompl_belief._ompl import ob  # noqa: E402
 from ompl_belief.validity import BeliefMotionValidator, BeliefValidityChecker  # noqa: E402
-from ompl_belief.world import ConvexPolygon, World  # noqa: E402
+from ompl_belief.obstacles import ConvexPolygon  # noqa: E402
+from ompl_belief.world import World  # noqa: E402
 
 from _timing import median_seconds  # noqa: E402  (sibling script module)
 

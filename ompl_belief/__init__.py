@@ -16,7 +16,8 @@ from .seeding import seed_everything
 from .space import BeliefStateSampler, BeliefStateSpace, belief_to_state, state_to_belief
 from .validity import BeliefMotionValidator, BeliefValidityChecker
 from .verify import VerificationReport, verify_path
-from .world import Circle, ConvexPolygon, World, box
+from .obstacles import Circle, ConvexPolygon, box
+from .world import World
 
 __version__ = "0.1.0"
 

@@ -16,7 +16,8 @@ import numpy as np
 
 from .belief import alpha_from_bits, chi2_quantile
 from .problem import Problem, TargetBox, _number
-from .world import Circle, ConvexPolygon, World, box
+from .obstacles import Circle, ConvexPolygon, box
+from .world import World
 
 __all__ = [
     "literature_scene",

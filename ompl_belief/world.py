@@ -1,4 +1,5 @@
-"""Workspace, obstacles and collision checks for Gaussian belief ellipses.
+"""Workspace and collision checks for Gaussian belief ellipses (obstacle shapes are in
+:mod:`ompl_belief.obstacles`, the closed-form kernels in :mod:`ompl_belief._kernels`).
 
 Conventions
 -----------
@@ -42,297 +43,24 @@ meets an obstacle (up to floating-point rounding at exact tangency).
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional, Sequence, Union
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
 import fcl
 
+from ._kernels import (disk_hits_ellipse_scalar, next_index, np_disks_hit_ellipses,
+                       np_poly_hits_capsule, np_poly_hits_disk, point_ellipse_distance,
+                       poly_dist_origin, poly_hits_capsule, poly_hits_disk, whitening)
 from .belief import check_vector2
+from .obstacles import Circle, ConvexPolygon, Obstacle, box
 
-__all__ = ["ConvexPolygon", "Circle", "box", "World"]
+__all__ = ["World"]
 
 _CIRCLE_MOTION_SIDES = 32
-_NEWTON_MAX_ROUNDS = 8
 _SCALAR_BATCH_MAX = 8  # batches up to this size run edge by edge in plain floats
 _SCALAR_REFINE_MAX = 6
 _NEWTON_STEPS_PER_ROUND = 6
-
-
-# --------------------------------------------------------------------------------------------
-# Obstacle shapes
-# --------------------------------------------------------------------------------------------
-
-
-class ConvexPolygon:
-    """A strictly convex polygon obstacle (closed set).
-
-    Parameters
-    ----------
-    vertices : array_like, shape (k, 2)
-        ``k >= 3`` finite vertices in order (either orientation); stored counter-clockwise in
-        :attr:`vertices` (float ``(k, 2)`` array). Collinear or repeated vertices, self
-        intersections, non-convex or zero-area polygons raise ``ValueError``.
-    """
-
-    def __init__(self, vertices, _name: str = "vertices"):
-        try:
-            v = np.array(vertices, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{_name} must be a (k, 2) array of numbers: {exc}") from None
-        if v.ndim != 2 or v.shape[1] != 2:
-            raise ValueError(
-                f"{_name} must have shape (k, 2) (one [x, y] row per vertex), got shape {v.shape}"
-            )
-        if v.shape[0] < 3:
-            raise ValueError(f"{_name} needs at least 3 vertices, got {v.shape[0]}")
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"{_name} contains NaN or infinity: {v.tolist()}; give finite coordinates")
-        k = v.shape[0]
-        scale = max(float(np.max(np.abs(v - v.mean(axis=0)))), 1e-300)
-        e = np.roll(v, -1, axis=0) - v
-        if np.any(np.hypot(e[:, 0], e[:, 1]) <= 1e-12 * scale):
-            raise ValueError(f"{_name} has repeated consecutive vertices: {v.tolist()}; remove duplicates")
-        area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
-        if abs(area2) <= 1e-12 * scale * scale:
-            raise ValueError(f"{_name} spans zero signed area (collinear or self-intersecting): {v.tolist()}; "
-                "list the vertices of a convex polygon in boundary order")
-        if area2 < 0.0:
-            v = v[::-1].copy()
-            e = np.roll(v, -1, axis=0) - v
-        # strict convexity: every turn is a strict left turn and the boundary winds once
-        cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
-        if np.any(cross <= 1e-12 * scale * scale):
-            raise ValueError(
-                f"{_name} is not strictly convex (a reflex or collinear vertex): {v.tolist()}; "
-                "split a non-convex obstacle into convex pieces and drop collinear vertices"
-            )
-        ang = np.arctan2(e[:, 1], e[:, 0])
-        turn = np.mod(np.roll(ang, -1) - ang, 2.0 * np.pi)
-        if abs(float(np.sum(turn)) - 2.0 * np.pi) > 1e-6:
-            raise ValueError(
-                f"{_name} is self-intersecting (boundary winds more than once): {v.tolist()}; "
-                "list the vertices in boundary order"
-            )
-        self.vertices = v
-        self.vertices.setflags(write=False)
-        self._k = k
-
-    def __repr__(self) -> str:
-        return f"ConvexPolygon({self.vertices.tolist()!r})"
-
-    def __eq__(self, other) -> bool:
-        return isinstance(other, ConvexPolygon) and np.array_equal(self.vertices, other.vertices)
-
-    @property
-    def aabb(self):
-        """``(lo, hi)`` of the axis-aligned bounding box, each a ``(2,)`` array."""
-        return self.vertices.min(axis=0), self.vertices.max(axis=0)
-
-
-def box(lo, hi) -> ConvexPolygon:
-    """Axis-aligned rectangle ``[lo[0], hi[0]] x [lo[1], hi[1]]`` as a :class:`ConvexPolygon`."""
-    lo = check_vector2(lo, "box lo")
-    hi = check_vector2(hi, "box hi")
-    if not np.all(hi > lo):
-        raise ValueError(f"box needs hi > lo in both coordinates, got lo={lo.tolist()}, hi={hi.tolist()}")
-    return ConvexPolygon([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-
-
-class Circle:
-    """A closed disk obstacle of ``radius > 0`` (workspace units) centred at ``center`` (2,)."""
-
-    def __init__(self, center, radius, _name: str = "circle"):
-        self.center = check_vector2(center, f"{_name} center")
-        self.center.setflags(write=False)
-        try:
-            r = float(radius)
-        except (TypeError, ValueError):
-            raise ValueError(f"{_name} radius must be a number, got {radius!r}") from None
-        if not (math.isfinite(r) and r > 0.0):
-            raise ValueError(f"{_name} radius must be finite and > 0, got {radius!r}")
-        self.radius = r
-
-    def __repr__(self) -> str:
-        return f"Circle({self.center.tolist()!r}, {self.radius!r})"
-
-    def __eq__(self, other) -> bool:
-        return (
-            isinstance(other, Circle)
-            and np.array_equal(self.center, other.center)
-            and self.radius == other.radius
-        )
-
-    @property
-    def aabb(self):
-        return self.center - self.radius, self.center + self.radius
-
-
-Obstacle = Union[ConvexPolygon, Circle]
-
-
-# --------------------------------------------------------------------------------------------
-# Small scalar helpers (plain floats)
-# --------------------------------------------------------------------------------------------
-
-
-def _whitening(a: float, b: float, c: float, chi2: float):
-    """``T = L^{-1} / sqrt(chi2)`` (lower triangular, entries t00, t10, t11) or None if not SPD."""
-    if not (a > 0.0):
-        return None
-    det = a * c - b * b
-    if not (det > 0.0):
-        return None
-    l00 = math.sqrt(a)
-    l11 = math.sqrt(det / a)
-    s = 1.0 / math.sqrt(chi2)
-    t00 = s / l00
-    t11 = s / l11
-    t10 = -(b / a) * t11
-    return t00, t10, t11
-
-
-def _poly_hits_disk(ws) -> bool:
-    """Whitened polygon (list of (x, y), CCW) meets the open unit disk at the origin."""
-    k = len(ws)
-    inside = True
-    for i in range(k):
-        wx, wy = ws[i]
-        nx, ny = ws[i + 1 - k]
-        if wx * ny - wy * nx <= 0.0:
-            inside = False
-        ex = nx - wx
-        ey = ny - wy
-        ee = ex * ex + ey * ey
-        u = -(wx * ex + wy * ey) / ee
-        if u < 0.0:
-            u = 0.0
-        elif u > 1.0:
-            u = 1.0
-        px = wx + u * ex
-        py = wy + u * ey
-        if px * px + py * py < 1.0:
-            return True
-    return inside
-
-
-def _poly_hits_capsule(ws, sx: float, sy: float) -> bool:
-    """Whitened polygon (CCW) meets the open radius-1 capsule around segment [0, s]."""
-    k = len(ws)
-    ss = sx * sx + sy * sy
-    inside = True
-    for i in range(k):
-        wx, wy = ws[i]
-        nx, ny = ws[i + 1 - k]
-        cr = wx * ny - wy * nx  # cross(w_i, w_{i+1}); > 0 for all i <=> origin inside
-        if cr <= 0.0:
-            inside = False
-        # vertex w_i to the path segment
-        if ss > 0.0:
-            t = (wx * sx + wy * sy) / ss
-            if t < 0.0:
-                t = 0.0
-            elif t > 1.0:
-                t = 1.0
-            dx = wx - t * sx
-            dy = wy - t * sy
-        else:
-            dx = wx
-            dy = wy
-        if dx * dx + dy * dy < 1.0:
-            return True
-        ex = nx - wx
-        ey = ny - wy
-        ee = ex * ex + ey * ey
-        # path start (origin) to edge
-        u = -(wx * ex + wy * ey) / ee
-        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
-        px = wx + u * ex
-        py = wy + u * ey
-        if px * px + py * py < 1.0:
-            return True
-        # path end s to edge
-        u = ((sx - wx) * ex + (sy - wy) * ey) / ee
-        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
-        px = wx + u * ex - sx
-        py = wy + u * ey - sy
-        if px * px + py * py < 1.0:
-            return True
-        # proper crossing of path and edge
-        c0 = sx * wy - sy * wx
-        c1 = sx * ny - sy * nx
-        if c0 * c1 <= 0.0:
-            f = ex * wy - ey * wx  # cross(e, w_i)
-            g = ex * sy - ey * sx  # cross(e, s)
-            if (-f) * (g - f) <= 0.0:
-                return True
-    return inside
-
-
-def _ellipse_frame(zx: float, zy: float, a: float, b: float, c: float, chi2: float):
-    """The offset ``z`` in the chi2 ellipse's principal frame, scaled by its major semi-axis
-    ``A``: returns ``(u, v, A, B2)`` with ``u, v >= 0`` (by symmetry) and ``B2`` the squared
-    minor/major axis ratio, so the ellipse is ``u^2 + v^2 / B2 < 1``."""
-    half_tr = 0.5 * (a + c)
-    hd = 0.5 * (a - c)
-    rr = math.sqrt(hd * hd + b * b)
-    l1 = half_tr + rr
-    l2 = (a * c - b * b) / l1
-    A = math.sqrt(chi2 * l1)
-    # major-axis direction (unit eigenvector of l1)
-    if hd >= 0.0:
-        vx, vy = l1 - c, b
-    else:
-        vx, vy = b, l1 - a
-    nv = math.hypot(vx, vy)
-    if nv == 0.0:
-        vx, vy = 1.0, 0.0
-    else:
-        vx /= nv
-        vy /= nv
-    return abs(vx * zx + vy * zy) / A, abs(-vy * zx + vx * zy) / A, A, l2 / l1
-
-
-def _disk_hits_ellipse_scalar(zx: float, zy: float, r: float, a: float, b: float, c: float, chi2: float) -> bool:
-    """Closed disk (centre x + z, radius r) meets the open chi2 ellipse of P=(a,b,c) at x."""
-    u, v, A, B2 = _ellipse_frame(zx, zy, a, b, c, chi2)
-    return _disk_hits_unit_ellipse(u, v, r / A, math.sqrt(B2))
-
-
-def _disk_hits_unit_ellipse(u: float, v: float, rho: float, B: float) -> bool:
-    """Disk centre (u, v) >= 0, radius rho vs open ellipse with semi-axes (1, B), B <= 1."""
-    B2 = B * B
-    if u * u + v * v / B2 < 1.0:
-        return True
-    # cheap bounds: distance to the ellipse is between dist to the major circle and minor disk
-    duter = math.hypot(u, v) - 1.0
-    if duter >= rho:
-        return False
-    t = max(0.0, u - 1.0, B * v - B2)
-    u2 = u * u
-    v2 = v * v
-    r2 = rho * rho
-    for _ in range(_NEWTON_MAX_ROUNDS * _NEWTON_STEPS_PER_ROUND):
-        p = 1.0 + t
-        q = B2 + t
-        h = u2 / (p * p) + B2 * v2 / (q * q)
-        # dual lower bound on the squared distance
-        low = t * (u2 / p + v2 / q - 1.0)
-        if low >= r2 * (1.0 + 1e-12):
-            return False
-        # feasible (boundary) point -> upper bound
-        s = 1.0 / math.sqrt(h) if h > 1.0 else 1.0
-        yx = u / p * s
-        yy = B2 * v / q * s
-        up = (u - yx) ** 2 + (v - yy) ** 2
-        if up < r2:
-            return True
-        dh = -2.0 * (u2 / (p * p * p) + B2 * v2 / (q * q * q))
-        tn = t - (h - 1.0) / dh
-        if not (tn > t):
-            break
-        t = tn
-    return True  # undecided within rounding of tangency: conservative
 
 
 # --------------------------------------------------------------------------------------------
@@ -421,7 +149,7 @@ class World:
         for k, grp in state_groups.items():
             V = np.stack([g[1] for g in grp])
             self._state_groups.append(
-                (np.array([g[0] for g in grp]), V[:, :, 0].T.copy(), V[:, :, 1].T.copy(), _next_index(k))
+                (np.array([g[0] for g in grp]), V[:, :, 0].T.copy(), V[:, :, 1].T.copy(), next_index(k))
             )
         self._motion_groups = []
         for k, grp in motion_groups.items():
@@ -432,7 +160,7 @@ class World:
                 Vi0, Vi1 = Vo0, Vo1  # polygons only: the same table (identity is tested)
             else:
                 Vi0, Vi1 = Vi[:, :, 0].T.copy(), Vi[:, :, 1].T.copy()
-            self._motion_groups.append((np.array([g[0] for g in grp]), Vo0, Vo1, Vi0, Vi1, _next_index(k)))
+            self._motion_groups.append((np.array([g[0] for g in grp]), Vo0, Vo1, Vi0, Vi1, next_index(k)))
         self._circ_idx = np.array(circ_idx, dtype=int)
         self._circ_c = np.array(circ_c, dtype=float).reshape(-1, 2)
         self._circ_r = np.array(circ_r, dtype=float)
@@ -643,14 +371,14 @@ class World:
             D1 = V1[:, cols] - X[rows, 1]
             w0 = D0 * t00[rows]
             w1 = D0 * t10[rows] + D1 * t11[rows]
-            hit = _np_poly_hits_disk(w0, w1, nxt)
+            hit = np_poly_hits_disk(w0, w1, nxt)
             ok[rows[hit]] = False
         if self._circ_idx.size:
             rows, cols = np.nonzero(overlap[:, self._circ_idx])
             keep = ok[rows]
             rows, cols = rows[keep], cols[keep]
             if rows.size:
-                hit = _np_disks_hit_ellipses(
+                hit = np_disks_hit_ellipses(
                     self._circ_c[cols] - X[rows], self._circ_r[cols], a_s[rows], b_s[rows], c_s[rows], chi2
                 )
                 ok[rows[hit]] = False
@@ -667,7 +395,7 @@ class World:
         a = float(p3[0])
         b = float(p3[1])
         c = float(p3[2])
-        T = _whitening(a, b, c, chi2)
+        T = whitening(a, b, c, chi2)
         if T is None or not math.isfinite(x0 + x1 + a + b + c):
             return False
         hx = math.sqrt(chi2 * a)
@@ -689,10 +417,10 @@ class World:
                     dx = vx - x0
                     dy = vy - x1
                     ws.append((dx * t00, dx * t10 + dy * t11))
-                if _poly_hits_disk(ws):
+                if poly_hits_disk(ws):
                     return False
             else:
-                if _disk_hits_ellipse_scalar(circ[0] - x0, circ[1] - x1, circ[2], a, b, c, chi2):
+                if disk_hits_ellipse_scalar(circ[0] - x0, circ[1] - x1, circ[2], a, b, c, chi2):
                     return False
         return True
 
@@ -711,7 +439,7 @@ class World:
         a = float(p3[0])
         b = float(p3[1])
         c = float(p3[2])
-        T = _whitening(a, b, c, chi2)
+        T = whitening(a, b, c, chi2)
         if T is None or not math.isfinite(x0 + x1 + a + b + c):
             return -math.inf
         hx = math.sqrt(chi2 * a)
@@ -731,10 +459,10 @@ class World:
                     dx = vx - x0
                     dy = vy - x1
                     ws.append((dx * t00, dx * t10 + dy * t11))
-                m = _poly_dist_origin(ws)
+                m = poly_dist_origin(ws)
                 g = (m - 1.0) * smin if m > 0.0 else -1.0 * smin
             else:
-                g = _point_ellipse_distance(circ[0] - x0, circ[1] - x1, a, b, c, chi2) - circ[2]
+                g = point_ellipse_distance(circ[0] - x0, circ[1] - x1, a, b, c, chi2) - circ[2]
             if g < best:
                 best = g
         return best
@@ -814,7 +542,7 @@ class World:
                 D1 = np.where(low, Vi1[:, cols], Vo1[:, cols]) - xa1[rows]
             w0 = D0 * t00[rows]
             w1 = D0 * t10[rows] + D1 * t11[rows]
-            hit = _np_poly_hits_capsule(w0, w1, s0[rows], s1[rows], nxt)
+            hit = np_poly_hits_capsule(w0, w1, s0[rows], s1[rows], nxt)
             ok[rows[hit]] = False
         return ok
 
@@ -972,7 +700,7 @@ class World:
         return False
 
     def _capsule_clear_scalar(self, xa0, xa1, xb0, xb1, a, b, c, chi2, idxs, lower) -> bool:
-        T = _whitening(a, b, c, chi2)
+        T = whitening(a, b, c, chi2)
         if T is None:
             return False
         hx = math.sqrt(chi2 * a)
@@ -1003,7 +731,7 @@ class World:
                 ddx = vx - xa0
                 ddy = vy - xa1
                 ws.append((ddx * t00, ddx * t10 + ddy * t11))
-            if _poly_hits_capsule(ws, sx, sy):
+            if poly_hits_capsule(ws, sx, sy):
                 return False
         return True
 
@@ -1018,10 +746,6 @@ class World:
             (min(x00, x10) - hx, min(x01, x11) - hy),
             (max(x00, x10) + hx, max(x01, x11) + hy),
         )
-
-
-def _next_index(k: int) -> np.ndarray:
-    return np.roll(np.arange(k), -1)
 
 
 def _record_pair(o1, o2, found) -> bool:
@@ -1041,160 +765,3 @@ def _check_w3(W3) -> np.ndarray:
             "W11 >= 0, W22 >= 0, W11*W22 >= W12^2"
         )
     return W
-
-
-def _poly_dist_origin(ws) -> float:
-    """Euclidean distance from the origin to a CCW polygon (0 if inside)."""
-    k = len(ws)
-    inside = True
-    best = math.inf
-    for i in range(k):
-        wx, wy = ws[i]
-        nx, ny = ws[i + 1 - k]
-        if wx * ny - wy * nx <= 0.0:
-            inside = False
-        ex = nx - wx
-        ey = ny - wy
-        u = -(wx * ex + wy * ey) / (ex * ex + ey * ey)
-        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
-        px = wx + u * ex
-        py = wy + u * ey
-        dd = px * px + py * py
-        if dd < best:
-            best = dd
-    return 0.0 if inside else math.sqrt(best)
-
-
-def _point_ellipse_distance(zx, zy, a, b, c, chi2) -> float:
-    """Euclidean distance from the point x + z to the closed chi2 ellipse (0 inside)."""
-    u, v, A, B2 = _ellipse_frame(zx, zy, a, b, c, chi2)
-    if u * u + v * v / B2 <= 1.0:
-        return 0.0
-    t = max(0.0, u - 1.0, math.sqrt(B2) * v - B2)
-    for _ in range(100):
-        p = 1.0 + t
-        q = B2 + t
-        h = u * u / (p * p) + B2 * v * v / (q * q)
-        dh = -2.0 * (u * u / (p * p * p) + B2 * v * v / (q * q * q))
-        tn = t - (h - 1.0) / dh
-        if not (tn > t) or tn - t <= 1e-15 * (1.0 + t):
-            break
-        t = tn
-    p = 1.0 + t
-    q = B2 + t
-    h = u * u / (p * p) + B2 * v * v / (q * q)
-    s = 1.0 / math.sqrt(h) if h > 1.0 else 1.0
-    return A * math.hypot(u - u / p * s, v - B2 * v / q * s)
-
-
-# --------------------------------------------------------------------------------------------
-# Vectorised kernels
-# --------------------------------------------------------------------------------------------
-
-
-def _np_poly_hits_disk(w0: np.ndarray, w1: np.ndarray, nxt: np.ndarray) -> np.ndarray:
-    """Whitened CCW polygons, vertex-major ``(k, m)`` -> ``(m,)`` bool: meets the open unit
-    disk at the origin. ``nxt`` (k,) is the index of the next vertex (``[1, ..., k-1, 0]``)."""
-    n0 = w0[nxt]
-    n1 = w1[nxt]
-    inside = ((w0 * n1 - w1 * n0) > 0.0).all(axis=0)
-    e0 = n0 - w0
-    e1 = n1 - w1
-    u = np.minimum(np.maximum(-(w0 * e0 + w1 * e1) / (e0 * e0 + e1 * e1), 0.0), 1.0)
-    p0 = w0 + u * e0
-    p1 = w1 + u * e1
-    near = ((p0 * p0 + p1 * p1) < 1.0).any(axis=0)
-    return inside | near
-
-
-def _np_poly_hits_capsule(w0, w1, s0, s1, nxt) -> np.ndarray:
-    """Whitened CCW polygons ``(k, m)`` vs open radius-1 capsules around ``[0, s]``
-    (``s0, s1``: ``(m,)``) -> ``(m,)`` bool (exact up to rounding).
-
-    Hit iff the path start is inside the polygon, the path properly crosses an edge, or a
-    vertex-to-path / path-endpoint-to-edge distance is < 1.
-    """
-    n0 = w0[nxt]
-    n1 = w1[nxt]
-    f = w1 * n0 - w0 * n1  # cross(e_i, w_i) = -cross(w_i, w_{i+1}); all < 0 <=> start inside
-    c0 = s0 * w1 - s1 * w0  # cross(s, w_i)
-    c1 = c0[nxt]
-    fg = f - c0 + c1  # f - cross(e_i, s): offset of the path end across edge i
-    near = (c0 * c1 <= 0.0) & (f * fg <= 0.0)  # proper crossing of path and edge
-    e0 = n0 - w0
-    e1 = n1 - w1
-    ee = e0 * e0 + e1 * e1
-    # vertices to the path segment
-    ss = s0 * s0 + s1 * s1 + 1e-300
-    t = np.minimum(np.maximum((w0 * s0 + w1 * s1) / ss, 0.0), 1.0)
-    q0 = w0 - t * s0
-    q1 = w1 - t * s1
-    dmin = q0 * q0 + q1 * q1
-    # path start (origin) to the edges
-    u = np.minimum(np.maximum((w0 * e0 + w1 * e1) / -ee, 0.0), 1.0)
-    q0 = w0 + u * e0
-    q1 = w1 + u * e1
-    np.minimum(dmin, q0 * q0 + q1 * q1, out=dmin)
-    # path end s to the edges
-    r0 = w0 - s0
-    r1 = w1 - s1
-    u = np.minimum(np.maximum((r0 * e0 + r1 * e1) / -ee, 0.0), 1.0)
-    q0 = r0 + u * e0
-    q1 = r1 + u * e1
-    np.minimum(dmin, q0 * q0 + q1 * q1, out=dmin)
-    near |= dmin < 1.0
-    return (f < 0.0).all(axis=0) | near.any(axis=0)
-
-
-def _np_disks_hit_ellipses(Z, R, a, b, c, chi2) -> np.ndarray:
-    """Closed disks (centre x + Z (m, 2), radius R (m,)) vs open chi2 ellipses P = (a, b, c)."""
-    half_tr = 0.5 * (a + c)
-    hd = 0.5 * (a - c)
-    rr = np.sqrt(hd * hd + b * b)
-    l1 = half_tr + rr
-    l2 = (a * c - b * b) / l1
-    A = np.sqrt(chi2 * l1)
-    vx = np.where(hd >= 0.0, l1 - c, b)
-    vy = np.where(hd >= 0.0, b, l1 - a)
-    nv = np.hypot(vx, vy)
-    zero = nv == 0.0
-    nv = np.where(zero, 1.0, nv)
-    vx = np.where(zero, 1.0, vx / nv)
-    vy = np.where(zero, 0.0, vy / nv)
-    u = np.abs(vx * Z[:, 0] + vy * Z[:, 1]) / A
-    v = np.abs(-vy * Z[:, 0] + vx * Z[:, 1]) / A
-    rho = R / A
-    B2 = l2 / l1
-    hit = (u * u + v * v / B2) < 1.0
-    far = (np.hypot(u, v) - 1.0) >= rho
-    und = ~hit & ~far
-    if not und.any():
-        return hit
-    idx = np.nonzero(und)[0]
-    u, v, rho, B2 = u[idx], v[idx], rho[idx], B2[idx]
-    u2, v2, r2 = u * u, v * v, rho * rho
-    t = np.maximum(np.maximum(0.0, u - 1.0), np.sqrt(B2) * v - B2)
-    decided = np.zeros(idx.size, dtype=bool)
-    res = np.ones(idx.size, dtype=bool)  # undecided -> conservative hit
-    for _ in range(_NEWTON_MAX_ROUNDS):
-        for _ in range(_NEWTON_STEPS_PER_ROUND):
-            p = 1.0 + t
-            q = B2 + t
-            h = u2 / (p * p) + B2 * v2 / (q * q)
-            dh = -2.0 * (u2 / (p * p * p) + B2 * v2 / (q * q * q))
-            tn = t - (h - 1.0) / dh
-            t = np.where(tn > t, tn, t)
-        p = 1.0 + t
-        q = B2 + t
-        h = u2 / (p * p) + B2 * v2 / (q * q)
-        low = t * (u2 / p + v2 / q - 1.0)
-        s = np.where(h > 1.0, 1.0 / np.sqrt(np.maximum(h, 1.0)), 1.0)
-        up = (u - u / p * s) ** 2 + (v - B2 * v / q * s) ** 2
-        new_valid = ~decided & (low >= r2 * (1.0 + 1e-12))
-        new_hit = ~decided & (up < r2)
-        res[new_valid] = False
-        decided |= new_valid | new_hit
-        if decided.all():
-            break
-    hit[idx] = res
-    return hit

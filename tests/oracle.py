@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ompl_belief.world import Circle, ConvexPolygon
+from ompl_belief.obstacles import Circle, ConvexPolygon
 
 _THETA_GRID = 256
 _GOLDEN_ITERS = 45

@@ -15,7 +15,8 @@ from ompl_belief.planning import make_simple_setup, path_cost, plan
 from ompl_belief.problem import Problem, TargetBox
 from ompl_belief.scenes import default_problem, literature_scene, narrow_passage_problem
 from ompl_belief.verify import verify_path
-from ompl_belief.world import World, box
+from ompl_belief.obstacles import box
+from ompl_belief.world import World
 
 
 def assert_verified(problem, result):

@@ -12,7 +12,8 @@ from ompl_belief.belief import alpha_from_bits, chi2_quantile
 from ompl_belief.problem import FORMAT, Problem, TargetBox, load_problem
 from ompl_belief.scenes import (circle_variant, default_problem, literature_scene,
                                 narrow_passage_bounds, narrow_passage_problem)
-from ompl_belief.world import Circle, World, box
+from ompl_belief.obstacles import Circle, box
+from ompl_belief.world import World
 
 CHI2 = chi2_quantile(0.9)
 

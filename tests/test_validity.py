@@ -12,7 +12,8 @@ import oracle  # noqa: E402
 
 from ompl_belief._ompl import ob  # noqa: E402
 from ompl_belief.validity import BeliefMotionValidator, BeliefValidityChecker  # noqa: E402
-from ompl_belief.world import World, box  # noqa: E402
+from ompl_belief.obstacles import box  # noqa: E402
+from ompl_belief.world import World  # noqa: E402
 
 CHI2 = 4.605
 W3 = (1e-3, 0.0, 1e-3)

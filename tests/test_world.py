@@ -11,7 +11,8 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))
 import oracle  # noqa: E402
 
-from ompl_belief.world import Circle, ConvexPolygon, World, box  # noqa: E402
+from ompl_belief.obstacles import Circle, ConvexPolygon, box  # noqa: E402
+from ompl_belief.world import World  # noqa: E402
 
 CHI2 = 4.605
 W_LIT = np.array([1e-3, 0.0, 1e-3])

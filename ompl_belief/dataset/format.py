@@ -346,7 +346,8 @@ def scene_record(problem) -> dict:
 def problem_from_record(rec: dict):
     """Rebuild the (validated) :class:`~ompl_belief.problem.Problem` of a scene record."""
     from ..problem import Problem, TargetBox
-    from ..world import Circle, ConvexPolygon, World
+    from ..obstacles import Circle, ConvexPolygon
+    from ..world import World
 
     obstacles = []
     for kind, radius, V in rec["obstacles"]:

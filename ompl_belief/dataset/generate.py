@@ -146,7 +146,8 @@ def round_geometry(problem):
     the generator plans on the rounded scene and the stored problem is *exactly* the planned
     one (the shift is below 3e-8 workspace units; start, target and radii stay float64).
     """
-    from ..world import Circle, ConvexPolygon, World
+    from ..obstacles import Circle, ConvexPolygon
+    from ..world import World
 
     def r32(v):
         return np.asarray(v, dtype=np.float64).astype(np.float32).astype(np.float64)

@@ -142,7 +142,8 @@ def load_examples(root: str, split: Optional[str] = None, family: Optional[str] 
 
 def _light_problem(scene: dict):
     """What :func:`encode_problem` reads, without re-running the Problem validation."""
-    from ..world import Circle, ConvexPolygon, World
+    from ..obstacles import Circle, ConvexPolygon
+    from ..world import World
 
     obstacles = [Circle(V[0], r) if kind == 1 else ConvexPolygon(V) for kind, r, V in scene["obstacles"]]
     return SimpleNamespace(
