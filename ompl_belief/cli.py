@@ -59,8 +59,18 @@ def cmd_plan(args) -> int:
     from .problem import load_problem
 
     problem = load_problem(args.problem)
+    configure = None
+    if args.learned_sampler:
+        from .learning.sampler import use_learned_sampler
+
+        def configure(setup):
+            used = use_learned_sampler(setup, args.learned_sampler,
+                                       uniform_fraction=args.uniform_fraction)
+            print(f"learned sampler: density {used.predict_s * 1e3:.1f} ms, mixture of "
+                  f"{used.mixture.n_components_} in {used.fit_s * 1e3:.1f} ms, "
+                  f"{100 * used.uniform_fraction:.0f} % uniform samples")
     result = plan(problem, args.planner, time_limit=args.time, seed=args.seed,
-                  max_nodes=args.nodes, progress=not args.quiet)
+                  max_nodes=args.nodes, progress=not args.quiet, configure=configure)
     print(_report(args.planner, result, problem))
     if args.out:
         Path(args.out).write_text(json.dumps(result.to_dict(), indent=1))
@@ -116,6 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--nodes", type=positive_int, default=None,
                    help="RI-RRT* node budget (default: time limit only)")
     p.add_argument("--seed", type=positive_int, default=None)
+    p.add_argument("--learned-sampler", nargs="?", const="DEFAULT", default=None,
+                   metavar="WEIGHTS", help="draw samples from the U-Net path density (packaged "
+                   "model, or a weights file)")
+    p.add_argument("--uniform-fraction", type=float, default=0.2,
+                   help="share of uniform samples with --learned-sampler (default 0.2)")
     p.add_argument("--plot", default=None, help="write a PNG of the path")
     p.add_argument("--out", default=None, help="write the path as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -85,8 +85,9 @@ class BeliefSetup:
     """An ``og.SimpleSetup`` for a belief problem, plus every Python object OMPL points to.
 
     Attributes: ``problem``, ``space`` (:class:`BeliefStateSpace`), ``ss`` (og.SimpleSetup),
-    ``si``, ``checker``, ``motion_validator``, ``goal``, ``objective``, ``start`` and
-    ``planner`` (after :meth:`set_planner`).
+    ``si``, ``checker``, ``motion_validator``, ``goal``, ``objective``, ``start``,
+    ``planner`` (after :meth:`set_planner`) and ``learned_sampling`` (after
+    :func:`~ompl_belief.learning.sampler.use_learned_sampler`).
 
     Parameters
     ----------
@@ -123,6 +124,7 @@ class BeliefSetup:
         self.ss.setOptimizationObjective(self.objective)
         self.planner = None
         self.planner_name = None
+        self.learned_sampling = None  # set by ompl_belief.learning.use_learned_sampler
 
     def set_planner(self, planner: Union[str, "ob.Planner"] = "ri-rrtstar") -> "ob.Planner":
         """Attach a planner by name (one of :data:`PLANNERS`) or an ``ob.Planner`` instance.

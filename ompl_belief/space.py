@@ -94,6 +94,11 @@ class BeliefStateSpace(ob.RealVectorStateSpace):
             return None
         return (self.seed + len(self._samplers)) % (2**32 - 1) + 1
 
+    def adopt_sampler(self, sampler) -> None:
+        """Keep a sampler created outside the allocator (e.g. inside a ValidStateSampler)
+        alive and give the next one a fresh local seed."""
+        self._samplers.append(sampler)
+
     def set_sampler(self, factory) -> None:
         """Register ``factory(space) -> ob.StateSampler`` as this space's sampler allocator
         (the hook OMPL's RRT*, LazyPRM* and :class:`~ompl_belief.planner.RIRRTstar` use)."""
