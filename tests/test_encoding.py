@@ -113,6 +113,8 @@ def test_alpha_channel_is_alpha_in_bits_and_channel_sets_are_validated():
         encode_problem(prob, (5, 5), channels=("O", "I"))
     with pytest.raises(ValueError, match="no encoding has 5 input channels"):
         channels_for(5)
+    with pytest.raises(ValueError, match="unknown channel set 'None'"):
+        channels_for(None)
     prob.alpha = -1.0
     with pytest.raises(ValueError, match="channel A needs problem.alpha >= 0"):
         encode_problem(prob, (5, 5), channels=CHANNELS_ALPHA)

@@ -85,7 +85,10 @@ def channels_for(channels) -> Tuple[str, ...]:
             raise ValueError(f"no encoding has {int(channels)} input channels; known: 3 (O/T/I) "
                              "and 4 (O/T/I/A)")
         return key
-    key = channels if isinstance(channels, str) else "/".join(str(c) for c in channels)
+    try:
+        key = channels if isinstance(channels, str) else "/".join(str(c) for c in channels)
+    except TypeError:
+        key = repr(channels)
     if key not in _KNOWN_CHANNELS:
         raise ValueError(f"unknown channel set {key!r}; known: {sorted(_KNOWN_CHANNELS)}")
     return _KNOWN_CHANNELS[key]
