@@ -135,9 +135,9 @@ def test_box_distance():
 
 
 def test_encode_problem_real_world_asymmetric():
-    world_mod = pytest.importorskip("ompl_belief.world")
-    problem_mod = pytest.importorskip("ompl_belief.problem")
-    prob = problem_mod.literature_scene(3)
+    from ompl_belief.scenes import literature_scene
+
+    prob = literature_scene(3)
     img = encode_problem(prob, (33, 17))
     pts = grid_points((33, 17)).reshape(-1, 2)
     np.testing.assert_array_equal(
@@ -150,7 +150,6 @@ def test_encode_problem_real_world_asymmetric():
     inside = (img[1] == 0).reshape(-1)
     tlo, thi = np.asarray(prob.target.lo), np.asarray(prob.target.hi)
     np.testing.assert_array_equal(inside, np.all((pts >= tlo) & (pts <= thi), axis=1))
-    del world_mod
 
 
 # ---------------------------------------------------------------------------- label tube

@@ -428,7 +428,12 @@ class UNet_Weights(enum.Enum):  # noqa: N801 - torchvision naming (ResNet18_Weig
         grid=tuple(GRID_DEFAULT),
         meta={"channels": _CHANNELS, "encoding_version": ENCODING_VERSION,
               "dataset": "belief-paths-v1 train/literature",
-              "_docs": "U-Net path density trained on RI-RRT* tubes of literature scenes."},
+              "_docs": "U-Net path density trained on RI-RRT* tubes of literature scenes.",
+              "_file_size": 1173601, "_sha256_prefix": "fafd95d8",
+              # test metrics at threshold 0.5 (README model card; tests/test_default_weights.py)
+              "_metrics": {
+                  "test/literature": {"bce": 0.0688, "iou": 0.7027, "dice": 0.801, "iou_pooled": 0.6489, "dice_pooled": 0.7871, "waypoint_coverage": 0.7367, "path_coverage": 0.7917, "n": 100},
+                  "test/circle": {"bce": 0.0707, "iou": 0.7003, "dice": 0.8056, "iou_pooled": 0.6483, "dice_pooled": 0.7866, "waypoint_coverage": 0.7298, "path_coverage": 0.7805, "n": 100}}},
         onnx_filename="unet_default.onnx",
     )
     DEFAULT = LITERATURE64_V1
@@ -446,6 +451,10 @@ class UNet_Weights(enum.Enum):  # noqa: N801 - torchvision naming (ResNet18_Weig
     @property
     def meta(self) -> dict:
         return self.value.meta
+
+    def __reduce_ex__(self, protocol):
+        # pickle by name (the value holds unhashable metadata), e.g. to send to workers
+        return get_weight, (f"{type(self).__name__}.{self.name}",)
 
     def load(self) -> Tuple[UNet, dict]:
         return self.value.load()
