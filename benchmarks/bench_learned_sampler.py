@@ -27,6 +27,8 @@ from ompl_belief.learning import load_default_model, load_weights, use_learned_s
 from ompl_belief.planning import make_simple_setup
 from ompl_belief.verify import verify_path
 
+from convergence import cost_at  # noqa: E402  (sibling script: best cost within a node budget)
+
 BUDGETS = (250, 500, 1000, 2000, 4000)
 
 
@@ -43,14 +45,6 @@ def _run(problem, seed: int, max_nodes: int, model=None, uniform_fraction: float
     # the planner's history rows: (seconds of solving, nodes added, cost)
     hist = [(offset + t, n, c) for t, n, c in setup.planner.cost_history]
     return hist, ok
-
-
-def _cost_at(hist, budget):
-    best = math.inf
-    for _, n, c in hist:
-        if n <= budget:
-            best = c
-    return best
 
 
 def _time_within(hist, target):
@@ -83,7 +77,7 @@ def main() -> None:
         for name, m in (("uniform", None), ("learned", model)):
             hist, ok = _run(ex.problem, args.seed + k, args.max_nodes, m, args.uniform_fraction)
             failures[name] += not ok
-            excess[name].append([_cost_at(hist, b) / ref - 1.0 for b in budgets])
+            excess[name].append([cost_at(hist, b) / ref - 1.0 for b in budgets])
             t_within[name].append(_time_within(hist, ref * (1.0 + args.within)))
         print(f"scene {ex.index}: ref {ref:.4f}; excess at {budgets[-1]} nodes uniform "
               f"{excess['uniform'][-1][-1]:+.3f} learned {excess['learned'][-1][-1]:+.3f}; "
