@@ -11,7 +11,10 @@ import argparse
 import time
 
 import ompl_belief as obl  # import before any ompl module (fixes the 1.7.0 wheel's exit crash)
+from ompl_belief._ompl import ou
 from ompl_belief.learning import load_default_model, plot_predictions, predict_problem
+
+ou.setLogLevel(ou.LOG_WARN)  # no per-solve Info lines
 
 
 def main() -> None:
