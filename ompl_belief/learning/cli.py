@@ -69,7 +69,8 @@ def _cmd_evaluate(args) -> int:
 
 
 def add_learning_commands(subparsers) -> None:
-    """Register ``train`` and ``evaluate`` on an ``argparse`` subparsers object.
+    """Register ``train``, ``evaluate``, ``figures`` and ``export`` on an ``argparse``
+    subparsers object.
 
     Each sub-command sets ``func(args) -> int`` (exit code).
     """
@@ -129,17 +130,6 @@ def add_learning_commands(subparsers) -> None:
     x.set_defaults(func=_cmd_export)
 
 
-def _load_model(weights: str):
-    """A weights file, or a packaged entry name (``DEFAULT``) as in ``evaluate``."""
-    import os
-
-    from .weights import load_weights, unet
-
-    if os.path.exists(weights) or os.sep in weights or weights.endswith(".pt"):
-        return load_weights(weights)[0]
-    return unet(weights=weights)
-
-
 def _cmd_figures(args) -> int:
     import os
 
@@ -148,10 +138,10 @@ def _cmd_figures(args) -> int:
     from ..dataset.format import DatasetError
     from ..dataset.loader import load_examples
     from .figures import plot_circle_study, plot_predictions
-    from .weights import WeightsError
+    from .weights import WeightsError, as_model
 
     try:
-        model = _load_model(args.weights)
+        model = as_model(args.weights)
         examples = load_examples(args.data, args.split, args.family)
         if not examples:
             raise DatasetError(f"no examples in split {args.split!r} family {args.family!r} "
@@ -176,10 +166,10 @@ def _cmd_figures(args) -> int:
 
 def _cmd_export(args) -> int:
     from .export import export_onnx
-    from .weights import WeightsError
+    from .weights import WeightsError, as_model
 
     try:
-        model = _load_model(args.weights)
+        model = as_model(args.weights)
         meta = export_onnx(model, args.out)
     except (WeightsError, FileNotFoundError, ImportError, RuntimeError) as err:
         print(f"ompl-belief export: error: {err}", file=sys.stderr)

@@ -2,11 +2,12 @@
 
 Why
 ---
-ONNX Runtime runs the default 64x64 model measurably faster than eager PyTorch on this CPU
-(``python benchmarks/bench_inference.py``; one thread, idle 2-core machine): one forward pass
-2.0-2.2 ms versus 3.5-3.9 ms for channels-last eager PyTorch (1.7-1.8x), a batch of 32 78 ms
-versus 100 ms. TorchScript (``torch.jit.trace`` + ``freeze``) was measured too: 3.1-3.3 ms, and it
-is deprecated in PyTorch 2.13, so it is not offered.
+ONNX Runtime runs the default 64x64 model measurably faster than eager (channels-last) PyTorch
+on this CPU (``python benchmarks/bench_inference.py``, idle 2-core machine): one forward pass
+2.8 ms versus 4.7 ms with 1 thread (1.7x), 1.8 versus 3.2 ms with 2 (1.8x); a batch of 32
+92 versus 121 ms (1.3x). TorchScript (``torch.jit.trace`` + ``freeze``) measured 3.1-3.3 ms
+against 3.5-3.9 ms eager (NCHW then) in one run, slower than ONNX Runtime, and it is
+deprecated in PyTorch 2.13, so it is not offered.
 
 File format ``ompl-belief/unet-onnx@1``
 ---------------------------------------
@@ -33,7 +34,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .._io import atomic_write_bytes
-from .encoding import ENCODING_VERSION, GRID_DEFAULT
+from .encoding import ENCODING_VERSION
+from .inference import _eval_mode, model_grid
 from .model import UNetConfig, check_grid
 from .weights import WeightsError, check_channels
 
@@ -44,12 +46,6 @@ _META_KEY = "ompl_belief"
 _INSTALL = "install the optional extra: pip install 'ompl-belief[onnx]'"
 #: Largest |logit| difference between ONNX Runtime and eager PyTorch accepted by the export check.
 EXPORT_ATOL = 1e-4
-
-
-def _model_grid(model, grid) -> tuple:
-    if grid is None:
-        grid = getattr(model, "grid", None) or GRID_DEFAULT
-    return check_grid(grid, model.config.depth)
 
 
 def export_onnx(model, path: str, *, grid: Optional[Sequence[int]] = None,
@@ -84,49 +80,45 @@ def export_onnx(model, path: str, *, grid: Optional[Sequence[int]] = None,
         import onnxscript  # noqa: F401
     except ImportError as exc:
         raise ImportError(f"exporting to ONNX needs onnx and onnxscript ({exc}); {_INSTALL}") from None
-    g = _model_grid(model, grid)
+    g = check_grid(model_grid(model, grid), model.config.depth)
     known = getattr(model, "meta", None) or {}
     meta = weights_meta(model, grid=g, dataset=known.get("dataset"), recipe=known.get("recipe"),
                         metrics=known.get("metrics"))
     meta["format"] = ONNX_FORMAT
-    was_training = model.training
-    model.eval()
     example = torch.zeros((2, model.config.in_channels) + g, dtype=torch.float32)
     batch = torch.export.Dim("batch", min=1, max=1 << 16)
     quiet = [logging.getLogger(n) for n in ("torch.onnx", "torch.export", "torch._dynamo")]
     levels = [lg.level for lg in quiet]
-    try:
-        for lg in quiet:
-            lg.setLevel(logging.ERROR)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            program = torch.onnx.export(model, (example,), dynamo=True, verbose=False,
-                                        input_names=["x"], output_names=["logits"],
-                                        dynamic_shapes=({0: batch},))
+    with _eval_mode(model):
+        try:
+            for lg in quiet:
+                lg.setLevel(logging.ERROR)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                program = torch.onnx.export(model, (example,), dynamo=True, verbose=False,
+                                            input_names=["x"], output_names=["logits"],
+                                            dynamic_shapes=({0: batch},))
+        finally:
+            for lg, lvl in zip(quiet, levels):
+                lg.setLevel(lvl)
         program.model.metadata_props[_META_KEY] = json.dumps(meta, sort_keys=True)
         with tempfile.TemporaryDirectory() as tmp:
             tmp_file = os.path.join(tmp, "model.onnx")
             program.save(tmp_file)
             with open(tmp_file, "rb") as fh:
                 data = fh.read()
-    finally:
-        for lg, lvl in zip(quiet, levels):
-            lg.setLevel(lvl)
-        if was_training:
-            model.train()
-    if check:
-        runner = OnnxUNet(data, source=os.fspath(path))
-        gen = torch.Generator().manual_seed(0)
-        for b in (1, 3):
-            x = torch.rand((b, model.config.in_channels) + g, generator=gen)
-            with torch.inference_mode():
-                ref = model.eval()(x).numpy()
-            if was_training:
-                model.train()
-            err = float(np.max(np.abs(runner.logits(x.numpy()) - ref)))
-            if not err <= EXPORT_ATOL:
-                raise RuntimeError(f"ONNX export of {path} disagrees with PyTorch: max |logit "
-                                   f"difference| {err:.3g} > {EXPORT_ATOL:g} (batch {b})")
+        if check:
+            runner = OnnxUNet(data, source=os.fspath(path))
+            gen = torch.Generator().manual_seed(0)
+            for b in (1, 3):
+                x = torch.rand((b, model.config.in_channels) + g, generator=gen)
+                with torch.inference_mode():
+                    ref = model(x).numpy()
+                err = float(np.max(np.abs(runner.logits(x.numpy()) - ref)))
+                if not err <= EXPORT_ATOL:
+                    raise RuntimeError(f"ONNX export of {path} disagrees with PyTorch: max "
+                                       f"|logit difference| {err:.3g} > {EXPORT_ATOL:g} "
+                                       f"(batch {b})")
     atomic_write_bytes(os.fspath(path), data)
     return meta
 

@@ -26,7 +26,7 @@ from matplotlib.patches import Circle as CirclePatch
 
 from ..plotting import plot_belief_path, plot_problem
 from .encoding import GRID_DEFAULT, grid_points, label_tube
-from .inference import predict_density
+from .inference import model_grid, model_label_min_radius, predict_density
 from .metrics import dice, iou
 
 __all__ = ["plot_predictions", "plot_circle_study", "example_label"]
@@ -36,16 +36,6 @@ _LABEL_CMAP = "Greys"
 _DIFF_CMAP = "RdBu_r"
 _CONTOUR_COLOR = "tab:red"
 _IMAGE_ZORDER = 0.5  # above plot_problem's white workspace (0), below target (1) and obstacles (2)
-
-
-def _model_grid(model) -> Tuple[int, int]:
-    g = getattr(model, "grid", None)
-    return (int(g[0]), int(g[1])) if g is not None else tuple(GRID_DEFAULT)
-
-
-def _label_min_radius(model) -> float:
-    meta = getattr(model, "meta", None) or {}
-    return float((meta.get("recipe") or {}).get("label_min_radius", 0.0))
 
 
 def _unpack_example(ex):
@@ -165,8 +155,9 @@ def plot_predictions(model, examples, path, threshold: float = 0.5, *,
     items = [_unpack_example(ex) for ex in examples]
     if not items:
         raise ValueError("plot_predictions needs at least one example")
-    g = tuple(int(v) for v in grid) if grid is not None else _model_grid(model)
-    min_radius = _label_min_radius(model) if label_min_radius is None else float(label_min_radius)
+    g = model_grid(model, grid)
+    min_radius = (model_label_min_radius(model) if label_min_radius is None
+                  else float(label_min_radius))
     problems = [p for p, _, _ in items]
     density = predict_density(model, problems, g, threads=1)
     labels = np.stack([example_label(p, m, c, g, min_radius) for p, m, c in items])
@@ -241,7 +232,7 @@ def plot_circle_study(model, problem, seed, path, radius: float = 0.1, *,
 
     variant = circle_variant(problem, seed, radius)
     circle = variant.world.obstacles[-1]
-    g = tuple(int(v) for v in grid) if grid is not None else _model_grid(model)
+    g = model_grid(model, grid)
     before, after = predict_density(model, [problem, variant], g, threads=1)
     diff = after - before
     overlap = float(iou(after, (before > threshold).astype(np.float32), threshold))

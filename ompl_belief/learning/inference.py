@@ -28,8 +28,8 @@ import torch
 
 from .encoding import CHANNELS, GRID_DEFAULT, channels_for, encode_problem
 
-__all__ = ["num_threads", "model_channels", "encode_batch", "predict_images", "predict_density",
-           "predict_problem"]
+__all__ = ["num_threads", "model_grid", "model_channels", "model_label_min_radius", "encode_batch",
+           "predict_images", "predict_density", "predict_problem"]
 
 
 @contextlib.contextmanager
@@ -49,11 +49,19 @@ def num_threads(n: Optional[int]):
             torch.set_num_threads(old)
 
 
-def _grid(model, grid):
-    if grid is not None:
-        return (int(grid[0]), int(grid[1]))
-    g = getattr(model, "grid", None)
-    return tuple(g) if g is not None else tuple(GRID_DEFAULT)
+def model_grid(model, grid: Optional[Sequence[int]] = None) -> tuple:
+    """The encoding grid for ``model``: ``grid`` if given, else the model's training grid
+    (``model.grid``, set by the weights loaders), else 64x64."""
+    if grid is None:
+        grid = getattr(model, "grid", None) or GRID_DEFAULT
+    return (int(grid[0]), int(grid[1]))
+
+
+def model_label_min_radius(model) -> float:
+    """The tube-label floor the model was trained with (its recipe; 0 for a bare model), so
+    metrics and figures compare with the labels it learned."""
+    meta = getattr(model, "meta", None) or {}
+    return float((meta.get("recipe") or {}).get("label_min_radius", 0.0))
 
 
 def model_channels(model) -> tuple:
@@ -150,7 +158,7 @@ def predict_density(model, problems: Sequence, grid: Optional[Sequence[int]] = N
     ndarray of shape (B, N1, N2), float32
         ``density[b, i, j]`` in ``[0, 1]`` at the workspace point ``(x_i, y_j)`` of problem ``b``.
     """
-    g = _grid(model, grid)
+    g = model_grid(model, grid)
     return predict_images(model, encode_batch(problems, g, model_channels(model)),
                           batch_size=batch_size, threads=threads)
 
@@ -158,6 +166,6 @@ def predict_density(model, problems: Sequence, grid: Optional[Sequence[int]] = N
 def predict_problem(model, problem, grid: Optional[Sequence[int]] = None, *,
                     threads: Optional[int] = 1) -> np.ndarray:
     """Path density of one problem: ``(N1, N2)`` float32 in ``[0, 1]`` (1 thread by default)."""
-    g = _grid(model, grid)
+    g = model_grid(model, grid)
     x = encode_problem(problem, g, channels=model_channels(model))
     return predict_images(model, x[None], threads=threads)[0]

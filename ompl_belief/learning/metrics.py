@@ -266,22 +266,14 @@ def evaluate(weights, data_root: str, split: str = "test", family: Optional[str]
     import torch
 
     from ..dataset.loader import load_records, render_record
-    from .inference import model_channels, predict_images
-    from .weights import UNet_Weights, load_weights, unet
+    from .inference import model_channels, model_grid, model_label_min_radius, predict_images
+    from .weights import as_model, is_weights_path
 
-    source = None
-    if isinstance(weights, UNet_Weights) or (isinstance(weights, str) and not weights.endswith(".pt")
-                                             and "/" not in weights):
-        model = unet(weights=weights)
-    elif isinstance(weights, (str, os.PathLike)):
-        source = os.fspath(weights)
-        model, _ = load_weights(source)
-    else:  # a UNet or an OnnxUNet
-        model = weights
-    grid = tuple(getattr(model, "grid", None) or (64, 64))
+    model = as_model(weights)
+    source = os.fspath(weights) if is_weights_path(weights) else None
+    grid = model_grid(model)
     chans = model_channels(model)
-    meta = getattr(model, "meta", None) or {}
-    min_radius = float(meta.get("recipe", {}).get("label_min_radius", 0.0))
+    min_radius = model_label_min_radius(model)
     records = load_records(data_root, split, family)
     if limit is not None:
         records = records[: int(limit)]

@@ -303,12 +303,9 @@ def use_learned_sampler(setup, model: Any = "DEFAULT", *, density=None,
     t0 = time.perf_counter()
     if density is None:
         from .inference import predict_problem
-        from .weights import load_weights, unet
+        from .weights import as_model
 
-        if isinstance(model, str):
-            model = (load_weights(model)[0] if model.endswith(".pt") or "/" in model
-                     else unet(weights=model))
-        density = predict_problem(model, problem)
+        density = predict_problem(as_model(model), problem)
     t1 = time.perf_counter()
     mixture = PathDensityMixture(n_components=n_components, n_points=n_points,
                                  threshold=threshold, random_state=seed)

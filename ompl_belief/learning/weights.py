@@ -63,6 +63,8 @@ __all__ = [
     "get_weight",
     "unet",
     "load_default_model",
+    "as_model",
+    "is_weights_path",
     "save_weights",
     "weights_meta",
     "load_weights",
@@ -496,8 +498,7 @@ def unet(*, weights: Union[UNet_Weights, str, None] = None, **kwargs) -> UNet:
     """
     if weights is None:
         return UNet(UNetConfig(**kwargs))
-    if isinstance(weights, (str, os.PathLike)) and (os.sep in os.fspath(weights)
-                                                   or os.fspath(weights).endswith(".pt")):
+    if is_weights_path(weights):
         model, meta = load_weights(os.fspath(weights))
         stored = UNetConfig.from_dict(dict(meta["config"]))
     else:
@@ -513,6 +514,24 @@ def unet(*, weights: Union[UNet_Weights, str, None] = None, **kwargs) -> UNet:
         if getattr(stored, k, object()) != v:
             raise _mismatch(k, getattr(stored, k, None), v)
     return model
+
+
+def is_weights_path(obj) -> bool:
+    """Whether ``obj`` names a weights file (an existing path, a path with a directory part or
+    a ``.pt`` name) rather than a packaged entry (``"DEFAULT"``)."""
+    if not isinstance(obj, (str, os.PathLike)):
+        return False
+    text = os.fspath(obj)
+    return os.path.exists(text) or os.sep in text or text.endswith(".pt")
+
+
+def as_model(obj):
+    """A model from what the commands and helpers accept as ``WEIGHTS``: a ``UNet`` or
+    ``OnnxUNet`` (returned as is), a :class:`UNet_Weights` member or name (``"DEFAULT"``), or a
+    weights file path."""
+    if isinstance(obj, (str, os.PathLike, UNet_Weights)):
+        return unet(weights=obj)
+    return obj
 
 
 def load_default_model(backend: str = "torch", threads: int = 1):
