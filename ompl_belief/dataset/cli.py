@@ -12,20 +12,18 @@ __all__ = ["add_dataset_commands"]
 
 
 def _alpha_bits(text: str):
-    """``"0.3"`` -> 0.3 bits as cost per nat; ``"0,0.3,1"`` -> a list (multi-alpha subset)."""
-    import argparse
-    import math
+    """``"0.3"`` -> 0.3 bits as cost per nat; ``"0,0.3,1"`` -> a list (multi-alpha subset).
+    Validated by the generator's own check (finite, >= 0)."""
+    from ..belief import alpha_from_bits
+    from .generate import _check_alpha
 
     try:
-        bits = [float(t) for t in text.split(",") if t.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected numbers in bits like 0.3 or 0,0.3,1, got {text!r}")
-    if not bits or not all(math.isfinite(b) and b >= 0 for b in bits):
-        raise argparse.ArgumentTypeError(f"alpha must be finite and >= 0 bits, got {text!r}")
-    from ..belief import alpha_from_bits
-
-    per_nat = [alpha_from_bits(b) for b in bits]
-    return per_nat if "," in text else per_nat[0]
+        per_nat = [alpha_from_bits(float(t)) for t in text.split(",") if t.strip()]
+        return _check_alpha(per_nat if "," in text else per_nat[0])
+    except (ValueError, IndexError):
+        raise argparse.ArgumentTypeError(
+            f"expected finite information weights >= 0 in bits like 0.3 or 0,0.3,1, got {text!r}"
+        ) from None
 
 
 def _cmd_generate(args) -> int:

@@ -157,8 +157,6 @@ class CorruptShardError(DatasetError):
 # ---------------------------------------------------------------------------- files
 
 
-
-
 def sha256_file(path: str) -> str:
     """Hex SHA-256 of a file's bytes."""
     h = hashlib.sha256()

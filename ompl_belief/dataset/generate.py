@@ -53,9 +53,9 @@ from .format import (
     pack_examples,
     read_manifest,
     read_shard,
-    unpack_shard,
     scene_record,
     sha256_file,
+    unpack_shard,
     write_manifest,
 )
 

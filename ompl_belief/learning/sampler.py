@@ -32,6 +32,7 @@ import numpy as np
 
 from .._ompl import ob
 from ..space import BeliefStateSampler, write_state
+from .encoding import _check_box, grid_points
 
 __all__ = ["PathDensityMixture", "LearnedBeliefSampler", "LearnedValidStateSampler",
            "LearnedSampling", "use_learned_sampler"]
@@ -105,10 +106,7 @@ class PathDensityMixture:
             raise ValueError("density contains NaN or infinite values")
         if np.any(d < 0.0):
             raise ValueError(f"density must be >= 0, min is {float(d.min())!r}")
-        lo = np.asarray(lo, dtype=float).reshape(-1)
-        hi = np.asarray(hi, dtype=float).reshape(-1)
-        if lo.shape != (2,) or hi.shape != (2,) or not np.all(hi > lo):
-            raise ValueError(f"need lo < hi (2 entries each), got lo={lo.tolist()}, hi={hi.tolist()}")
+        lo, hi = _check_box(lo, hi)
         w = np.where(d >= self.threshold, d, 0.0).ravel()
         total = float(w.sum())
         if not total > 0.0:
@@ -118,10 +116,9 @@ class PathDensityMixture:
         rng = np.random.default_rng(self.random_state)
         n1, n2 = d.shape
         idx = rng.choice(w.size, size=int(self.n_points), p=w / total)
-        i, j = np.divmod(idx, n2)
-        step = (hi - lo) / (np.array([n1, n2]) - 1.0)
+        step = (hi - lo) / (np.array([n1, n2]) - 1.0)  # pixel pitch; jitter within the pixel
         jitter = rng.uniform(-0.5, 0.5, size=(idx.size, 2))
-        pts = lo + step * (np.stack([i, j], axis=1) + jitter)
+        pts = grid_points((n1, n2), lo, hi).reshape(-1, 2)[idx] + step * jitter
         pts = np.clip(pts, lo, hi)
         k = int(min(self.n_components, np.unique(idx).size))
         gmm = GaussianMixture(n_components=k, covariance_type="full", reg_covar=self.reg_covar,
